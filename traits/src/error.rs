@@ -1,0 +1,162 @@
+//! The shared error type of the pipeline traits and the [`ErrorKind`] every crate maps its errors to.
+
+use std::fmt;
+
+/// What went wrong, independent of which crate noticed it.
+///
+/// Every crate has its own error enum (thiserror); each variant maps to one of these kinds so that a
+/// caller can react to a class of failure without knowing the crate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// Fewer samples (correspondences, descriptors, images, nodes) than the algorithm needs.
+    TooFewSamples,
+    /// The input is degenerate for the algorithm (all points identical, collinear, zero-length
+    /// bearings, a singular system).
+    Degenerate,
+    /// The input contains NaN or infinite values.
+    NonFinite,
+    /// A parameter is out of range or inconsistent with the input.
+    InvalidParameter,
+    /// Reading or writing a file or other resource failed.
+    Io,
+    /// Stored data is corrupt: bad checksum, bad version, truncated.
+    CorruptData,
+    /// The operation is not supported by this implementation (for example a pixel-space verifier given
+    /// bearings only).
+    Unsupported,
+    /// A requested item (image, node, file) does not exist.
+    NotFound,
+}
+
+impl fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = match self {
+            ErrorKind::TooFewSamples => "too few samples",
+            ErrorKind::Degenerate => "degenerate input",
+            ErrorKind::NonFinite => "non-finite value",
+            ErrorKind::InvalidParameter => "invalid parameter",
+            ErrorKind::Io => "I/O error",
+            ErrorKind::CorruptData => "corrupt data",
+            ErrorKind::Unsupported => "unsupported",
+            ErrorKind::NotFound => "not found",
+        };
+        f.write_str(s)
+    }
+}
+
+/// Anything that can say which [`ErrorKind`] it is.
+pub trait HasErrorKind {
+    /// The kind of this error.
+    fn kind(&self) -> ErrorKind;
+}
+
+/// The error type of the object-safe pipeline traits: a kind, a message naming the bad input, and the
+/// lower-level error it came from (if any).
+#[derive(Debug)]
+pub struct Error {
+    kind: ErrorKind,
+    message: String,
+    source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
+}
+
+impl Error {
+    /// A new error of `kind` with a message that names the bad input.
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
+        Error {
+            kind,
+            message: message.into(),
+            source: None,
+        }
+    }
+
+    /// Wraps a lower-level error, keeping its kind and message.
+    pub fn wrap<E>(err: E) -> Self
+    where
+        E: std::error::Error + HasErrorKind + Send + Sync + 'static,
+    {
+        Error {
+            kind: err.kind(),
+            message: err.to_string(),
+            source: Some(Box::new(err)),
+        }
+    }
+
+    /// Shorthand for [`ErrorKind::TooFewSamples`].
+    pub fn too_few(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::TooFewSamples, message)
+    }
+
+    /// Shorthand for [`ErrorKind::NonFinite`].
+    pub fn non_finite(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::NonFinite, message)
+    }
+
+    /// Shorthand for [`ErrorKind::InvalidParameter`].
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::InvalidParameter, message)
+    }
+
+    /// Shorthand for [`ErrorKind::Degenerate`].
+    pub fn degenerate(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Degenerate, message)
+    }
+
+    /// The message (without the kind).
+    pub fn message(&self) -> &str {
+        &self.message
+    }
+}
+
+impl HasErrorKind for Error {
+    fn kind(&self) -> ErrorKind {
+        self.kind
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.kind, self.message)
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.source
+            .as_ref()
+            .map(|e| e.as_ref() as &(dyn std::error::Error + 'static))
+    }
+}
+
+impl From<std::io::Error> for Error {
+    fn from(e: std::io::Error) -> Self {
+        Error {
+            kind: ErrorKind::Io,
+            message: e.to_string(),
+            source: Some(Box::new(e)),
+        }
+    }
+}
+
+/// Result with the shared [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_names_kind_and_message() {
+        let e = Error::too_few("3 correspondences, need 5");
+        assert_eq!(e.kind(), ErrorKind::TooFewSamples);
+        assert_eq!(e.to_string(), "too few samples: 3 correspondences, need 5");
+    }
+
+    #[test]
+    fn io_errors_keep_their_source() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "map.sqlite");
+        let e: Error = io.into();
+        assert_eq!(e.kind(), ErrorKind::Io);
+        assert!(std::error::Error::source(&e).is_some());
+    }
+}
