@@ -236,14 +236,18 @@ impl RelativePose {
         (-f.x).atan2(f.z)
     }
 
-    /// Angle between two rotations, radians.
+    /// Angle between two rotations, radians (accurate for tiny angles:
+    /// `θ = 2·asin(‖R₁ − R₂‖_F / 2√2)`).
     pub fn rotation_error(&self, other: &RelativePose) -> f64 {
-        self.rotation.rotation_to(&other.rotation).angle()
+        let d = (self.rotation.matrix() - other.rotation.matrix()).norm();
+        2.0 * (d / (2.0 * std::f64::consts::SQRT_2)).min(1.0).asin()
     }
 
-    /// Angle between the two translation directions, radians.
+    /// Angle between the two translation directions, radians (accurate for tiny angles:
+    /// `atan2(|a × b|, a · b)`).
     pub fn translation_error(&self, other: &RelativePose) -> f64 {
-        self.translation.angle(&other.translation)
+        let (a, b) = (self.translation.as_ref(), other.translation.as_ref());
+        a.cross(b).norm().atan2(a.dot(b))
     }
 }
 
@@ -360,6 +364,16 @@ pub trait MinimalSolver: Send + Sync {
     /// Squared residual of every correspondence under `model`, in the solver's units (pixels² or
     /// radians²), into `out` (length `data.len()`).
     fn residuals(&self, model: &Self::Model, data: &Correspondences, out: &mut [f64]);
+
+    /// Squared residual of correspondence `i` (same units as [`residuals`](Self::residuals)); robust
+    /// estimators use it to stop scoring a hypothesis early. The default evaluates `residuals` on a
+    /// one-element subset, which is slow: solvers should override it.
+    fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
+        let one = data.select(&[i]);
+        let mut r = [f64::INFINITY];
+        self.residuals(model, &one, &mut r);
+        r[0]
+    }
 
     /// Weighted non-minimal refit on `indices` (weights in `[0, 1]`, same length, or `None` for all 1),
     /// appending models to `out`. Default: no refit.

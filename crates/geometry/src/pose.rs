@@ -1,1 +1,199 @@
-//! (being written)
+//! Relative poses from essential matrices: decomposition, cheirality, depths.
+//!
+//! `E = [t]× R` with `X_B = R·X_A + t` (see the crate docs). A point is *in front* of both cameras
+//! when its depths along both bearings are positive; for panoramic cameras this is the only
+//! meaningful notion of "in front".
+
+use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+use topomap_traits::RelativePose;
+
+/// The cross-product matrix: `skew(v) · w = v × w`.
+pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// `E = [t]× R` of a relative pose (unit Frobenius norm up to `|t| = 1`: ‖E‖_F = √2).
+pub fn essential_from_pose(pose: &RelativePose) -> Matrix3<f64> {
+    skew(&pose.translation) * pose.rotation.matrix()
+}
+
+/// The four `(R, t)` candidates of an essential matrix (Hartley & Zisserman, §9.6.2).
+///
+/// With `E = U diag(1,1,0) Vᵀ` (U, V proper rotations), `R ∈ {U W Vᵀ, U Wᵀ Vᵀ}` and `t = ±u₃`.
+/// A non-finite or zero `E` gives four identity rotations with `t = z` (callers count points in
+/// front, which then fails). Cost: one 3×3 SVD.
+pub fn decompose_essential(e: &Matrix3<f64>) -> [(Rotation3<f64>, Unit<Vector3<f64>>); 4] {
+    let fallback = [(Rotation3::identity(), Vector3::z_axis()); 4];
+    if !e.iter().all(|v| v.is_finite()) || e.norm() == 0.0 {
+        return fallback;
+    }
+    let svd = e.svd(true, true);
+    let (Some(mut u), Some(mut v_t)) = (svd.u, svd.v_t) else {
+        return fallback;
+    };
+    // nalgebra sorts singular values in descending order; the null direction is the third.
+    if u.determinant() < 0.0 {
+        u.column_mut(2).neg_mut();
+    }
+    if v_t.determinant() < 0.0 {
+        v_t.row_mut(2).neg_mut();
+    }
+    let w = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let r1 = Rotation3::from_matrix_unchecked(u * w * v_t);
+    let r2 = Rotation3::from_matrix_unchecked(u * w.transpose() * v_t);
+    let t = Unit::new_normalize(u.column(2).into_owned());
+    let tn = -t;
+    [(r1, t), (r1, tn), (r2, t), (r2, tn)]
+}
+
+/// Depths `(λ_a, λ_b)` with `λ_b b ≈ R (λ_a a) + t`, by least squares (midpoint triangulation).
+///
+/// `a`, `b` are unit bearings. `None` when the rays are (nearly) parallel, where depth is undefined.
+pub fn depths(
+    rotation: &Rotation3<f64>,
+    t: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+) -> Option<(f64, f64)> {
+    let u = rotation * a;
+    let uw = u.dot(b);
+    let det = 1.0 - uw * uw;
+    if !(det > 1e-12) {
+        return None;
+    }
+    // Minimize |λa u − λb b + t|²: [1, −uw; −uw, 1] [λa; λb] = [−u·t; b·t].
+    let ru = -u.dot(t);
+    let rb = b.dot(t);
+    let la = (ru + uw * rb) / det;
+    let lb = (rb + uw * ru) / det;
+    Some((la, lb))
+}
+
+/// Whether the correspondence lies in front of both cameras under `(R, t)`.
+pub fn in_front(
+    rotation: &Rotation3<f64>,
+    t: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+) -> bool {
+    matches!(depths(rotation, t, a, b), Some((la, lb)) if la > 0.0 && lb > 0.0)
+}
+
+/// The decomposition of `e` with the most of `indices` in front of both cameras, and that count.
+///
+/// Ties go to the first candidate in [`decompose_essential`]'s order. `None` when `e` is not finite
+/// or no candidate has a point in front. Cost: one SVD + 4·|indices| depth solves.
+pub fn pose_from_essential(
+    e: &Matrix3<f64>,
+    a: &[Vector3<f64>],
+    b: &[Vector3<f64>],
+    indices: &[usize],
+) -> Option<(RelativePose, usize)> {
+    if !e.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let mut best: Option<(RelativePose, usize)> = None;
+    for (r, t) in decompose_essential(e) {
+        let count = indices
+            .iter()
+            .filter(|&&i| match (a.get(i), b.get(i)) {
+                (Some(ai), Some(bi)) => in_front(&r, &t, ai, bi),
+                _ => false,
+            })
+            .count();
+        if count > 0 && best.as_ref().is_none_or(|(_, c)| count > *c) {
+            best = Some((
+                RelativePose {
+                    rotation: r,
+                    translation: t,
+                },
+                count,
+            ));
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_pose(rng: &mut ChaCha8Rng) -> RelativePose {
+        let axis = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        RelativePose {
+            rotation: Rotation3::new(axis.normalize() * rng.random_range(0.0..1.0)),
+            translation: Unit::new_normalize(Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )),
+        }
+    }
+
+    #[test]
+    fn decomposition_contains_planted_pose_and_cheirality_picks_it() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..200 {
+            let pose = random_pose(&mut rng);
+            let e = essential_from_pose(&pose);
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            while a.len() < 20 {
+                // Points all around A (panoramic), in front of both along their bearings.
+                let x = Vector3::new(
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-5.0..5.0),
+                );
+                let xb = pose.rotation * x + pose.translation.into_inner();
+                if x.norm() < 0.5 || xb.norm() < 0.5 {
+                    continue;
+                }
+                a.push(x.normalize());
+                b.push(xb.normalize());
+            }
+            let idx: Vec<usize> = (0..a.len()).collect();
+            let (found, count) = pose_from_essential(&e, &a, &b, &idx).unwrap();
+            assert_eq!(count, 20);
+            assert!(found.rotation_error(&pose) < 1e-9);
+            assert!(found.translation_error(&pose) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn depths_recover_triangulated_point() {
+        let pose = RelativePose {
+            rotation: Rotation3::from_euler_angles(0.0, 0.3, 0.0),
+            translation: Vector3::x_axis(),
+        };
+        let x = Vector3::new(1.0, 2.0, 4.0);
+        let xb = pose.rotation * x + pose.translation.into_inner();
+        let (la, lb) = depths(
+            &pose.rotation,
+            &pose.translation,
+            &x.normalize(),
+            &xb.normalize(),
+        )
+        .unwrap();
+        assert!((la - x.norm()).abs() < 1e-9 && (lb - xb.norm()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn parallel_rays_have_no_depth() {
+        let r = Rotation3::identity();
+        assert!(depths(&r, &Vector3::x(), &Vector3::z(), &Vector3::z()).is_none());
+    }
+
+    #[test]
+    fn non_finite_essential_gives_none() {
+        let e = Matrix3::repeat(f64::NAN);
+        assert!(pose_from_essential(&e, &[Vector3::z()], &[Vector3::z()], &[0]).is_none());
+        let _ = decompose_essential(&e);
+    }
+}

@@ -1,0 +1,503 @@
+//! Seeded RANSAC with MSAC scoring, adaptive iteration count, early bail-out and local optimization.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use topomap_traits::{Correspondences, MinimalSolver, Space};
+
+use crate::RobustError;
+
+/// Default confidence of finding an all-inlier sample.
+pub const DEFAULT_CONFIDENCE: f64 = 0.999;
+/// Default cap on the number of RANSAC iterations.
+pub const DEFAULT_MAX_ITERATIONS: usize = 10_000;
+/// Default number of local-optimization refits per new best model.
+pub const DEFAULT_LO_STEPS: usize = 4;
+
+/// Parameters of [`ransac`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RansacParams {
+    /// Inlier threshold in pixels. Solvers on bearings convert it to radians with the
+    /// correspondences' angular resolution.
+    pub threshold_px: f64,
+    /// Probability of having drawn at least one all-inlier sample when stopping (adaptive stop).
+    pub confidence: f64,
+    /// Hard cap on iterations (samples drawn).
+    pub max_iterations: usize,
+    /// Iterations always run, even when the adaptive criterion would stop earlier.
+    pub min_iterations: usize,
+    /// Local optimization: non-minimal refits on the inliers each time a new best model is found
+    /// (0 = plain MSAC).
+    pub lo_steps: usize,
+}
+
+impl Default for RansacParams {
+    fn default() -> Self {
+        RansacParams {
+            threshold_px: 1.5,
+            confidence: DEFAULT_CONFIDENCE,
+            max_iterations: DEFAULT_MAX_ITERATIONS,
+            min_iterations: 0,
+            lo_steps: DEFAULT_LO_STEPS,
+        }
+    }
+}
+
+impl RansacParams {
+    /// Rejects nonsense: non-positive or non-finite threshold, confidence outside (0, 1), zero
+    /// iterations.
+    pub fn check(&self) -> Result<(), RobustError> {
+        if !(self.threshold_px.is_finite() && self.threshold_px > 0.0) {
+            return Err(RobustError::InvalidParameter(format!(
+                "threshold must be positive and finite, got {}",
+                self.threshold_px
+            )));
+        }
+        if !(self.confidence > 0.0 && self.confidence < 1.0) {
+            return Err(RobustError::InvalidParameter(format!(
+                "confidence must be in (0, 1), got {}",
+                self.confidence
+            )));
+        }
+        if self.max_iterations == 0 {
+            return Err(RobustError::InvalidParameter(
+                "max_iterations must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The result of [`ransac`].
+#[derive(Debug, Clone)]
+pub struct RansacOutput<M> {
+    /// The best model, `None` when no sample gave a valid model.
+    pub model: Option<M>,
+    /// Inlier mask under the best model (`r² < t²`).
+    pub inliers: Vec<bool>,
+    /// Squared residuals in solver units under the best model (empty without a model).
+    pub residuals_sq: Vec<f64>,
+    /// MSAC score `Σ max(0, 1 − r²/t²)` (in `[0, n]`, higher is better).
+    pub score: f64,
+    /// Samples drawn.
+    pub iterations: usize,
+    /// Hypotheses that passed the sample and model checks.
+    pub hypotheses: usize,
+    /// The squared threshold in solver units that was used.
+    pub threshold_sq: f64,
+}
+
+/// The inlier threshold of `solver` in its own units (pixels or radians).
+pub fn threshold_in_solver_units<S: MinimalSolver>(
+    solver: &S,
+    data: &Correspondences,
+    threshold_px: f64,
+) -> Result<f64, RobustError> {
+    match solver.space() {
+        Space::Pixels => Ok(threshold_px),
+        Space::Bearings => data
+            .angular_resolution()
+            .map(|r| threshold_px * r)
+            .ok_or_else(|| RobustError::MissingResolution("the solver".into())),
+    }
+}
+
+/// Checks that `data` can be given to `solver`: enough correspondences, the right space, finite.
+pub fn check_data<S: MinimalSolver>(
+    solver: &S,
+    data: &Correspondences,
+    what: &str,
+) -> Result<(), RobustError> {
+    let space = solver.space();
+    let space_name = match space {
+        Space::Pixels => "pixel",
+        Space::Bearings => "bearing",
+    };
+    if !data.has(space) || (data.is_empty() && S::SAMPLE_SIZE > 0 && !data.has(space)) {
+        return Err(RobustError::MissingSpace {
+            what: what.into(),
+            space: space_name,
+        });
+    }
+    if data.len() < S::SAMPLE_SIZE {
+        return Err(RobustError::TooFew {
+            what: what.into(),
+            got: data.len(),
+            need: S::SAMPLE_SIZE,
+        });
+    }
+    if let Some(index) = data.first_non_finite(space) {
+        return Err(RobustError::NonFinite {
+            index,
+            space: space_name,
+        });
+    }
+    Ok(())
+}
+
+/// MSAC score of `model`, or `None` as soon as it cannot beat `best` (early bail-out).
+fn score_bounded<S: MinimalSolver>(
+    solver: &S,
+    model: &S::Model,
+    data: &Correspondences,
+    t2: f64,
+    best: f64,
+) -> Option<f64> {
+    let n = data.len();
+    let inv = 1.0 / t2;
+    let mut score = 0.0;
+    for i in 0..n {
+        let r2 = solver.residual(model, data, i);
+        if r2 < t2 {
+            score += 1.0 - r2 * inv;
+        }
+        // Even if every remaining point were a perfect inlier the model would lose.
+        if score + ((n - i - 1) as f64) <= best {
+            return None;
+        }
+    }
+    Some(score)
+}
+
+/// MSAC score and residuals of `model` over all points.
+pub fn score_all<S: MinimalSolver>(
+    solver: &S,
+    model: &S::Model,
+    data: &Correspondences,
+    t2: f64,
+    residuals: &mut [f64],
+) -> f64 {
+    solver.residuals(model, data, residuals);
+    let inv = 1.0 / t2;
+    residuals
+        .iter()
+        .filter(|&&r2| r2 < t2)
+        .map(|&r2| 1.0 - r2 * inv)
+        .sum()
+}
+
+/// Number of iterations after which an all-inlier sample of size `k` has been drawn with probability
+/// `confidence`, at inlier ratio `w`.
+pub fn adaptive_iterations(confidence: f64, w: f64, k: usize, max: usize) -> usize {
+    if w >= 1.0 {
+        return 1;
+    }
+    if w <= 0.0 {
+        return max;
+    }
+    let p_good = w.powi(k as i32);
+    if p_good <= f64::MIN_POSITIVE {
+        return max;
+    }
+    let denom = (-p_good).ln_1p();
+    if denom >= 0.0 {
+        return max;
+    }
+    let it = ((1.0 - confidence).ln() / denom).ceil();
+    if it.is_finite() && it < max as f64 {
+        (it as usize).max(1)
+    } else {
+        max
+    }
+}
+
+/// Local optimization: repeated non-minimal refits on the inliers while the score improves.
+/// Returns the improved model and score when one is better than `score`.
+fn local_optimize<S: MinimalSolver>(
+    solver: &S,
+    model: &S::Model,
+    score: f64,
+    data: &Correspondences,
+    t2: f64,
+    steps: usize,
+    scratch: &mut [f64],
+) -> Option<(S::Model, f64)> {
+    let mut current: Option<(S::Model, f64)> = None;
+    let mut best_score = score;
+    let mut refits = Vec::new();
+    solver.residuals(model, data, scratch);
+    for _ in 0..steps {
+        let indices: Vec<usize> = (0..data.len()).filter(|&i| scratch[i] < t2).collect();
+        if indices.len() <= S::SAMPLE_SIZE {
+            break;
+        }
+        refits.clear();
+        solver.refit(data, &indices, None, &mut refits);
+        let mut improved = false;
+        for m in refits.drain(..) {
+            let s = score_all(solver, &m, data, t2, scratch);
+            if s > best_score {
+                best_score = s;
+                current = Some((m, s));
+                improved = true;
+            }
+        }
+        if !improved {
+            break;
+        }
+        // Residuals of the current best for the next round.
+        if let Some((m, _)) = &current {
+            solver.residuals(m, data, scratch);
+        }
+    }
+    current
+}
+
+/// Seeded RANSAC (Fischler–Bolles) with MSAC scoring (Torr–Zisserman), the adaptive stopping rule,
+/// early bail-out of losing hypotheses, and LO-RANSAC style local optimization (Chum et al.).
+///
+/// Samples are drawn uniformly without replacement from a ChaCha8 stream seeded by `seed`, so the
+/// same data and seed always give the same output. Errors: too few correspondences, missing space,
+/// non-finite data, invalid parameters.
+///
+/// Cost: O(iterations · (solve + n)) time with early bail-out, O(n) memory.
+pub fn ransac<S: MinimalSolver>(
+    solver: &S,
+    data: &Correspondences,
+    params: &RansacParams,
+    seed: u64,
+) -> Result<RansacOutput<S::Model>, RobustError> {
+    params.check()?;
+    check_data(solver, data, "RANSAC")?;
+    let n = data.len();
+    let k = S::SAMPLE_SIZE;
+    let t = threshold_in_solver_units(solver, data, params.threshold_px)?;
+    let t2 = t * t;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut pool: Vec<usize> = (0..n).collect();
+    let mut sample = vec![0usize; k];
+    let mut models: Vec<S::Model> = Vec::with_capacity(S::MAX_MODELS);
+    let mut scratch = vec![0.0; n];
+    let mut best: Option<S::Model> = None;
+    let mut best_score = f64::NEG_INFINITY;
+    let mut needed = params.max_iterations;
+    let mut iterations = 0;
+    let mut hypotheses = 0;
+
+    while iterations < params.max_iterations
+        && (iterations < needed || iterations < params.min_iterations)
+    {
+        iterations += 1;
+        for j in 0..k {
+            let r = rng.random_range(j..n);
+            pool.swap(j, r);
+            sample[j] = pool[j];
+        }
+        if !solver.sample_ok(data, &sample) {
+            continue;
+        }
+        models.clear();
+        solver.solve(data, &sample, &mut models);
+        for m in models.drain(..) {
+            if !solver.model_ok(&m, data, &sample) {
+                continue;
+            }
+            hypotheses += 1;
+            let bound = best_score.max(0.0);
+            let Some(score) = score_bounded(solver, &m, data, t2, bound) else {
+                continue;
+            };
+            if score <= best_score {
+                continue;
+            }
+            let (m, score) =
+                match local_optimize(solver, &m, score, data, t2, params.lo_steps, &mut scratch) {
+                    Some(better) => better,
+                    None => (m, score),
+                };
+            best_score = score;
+            solver.residuals(&m, data, &mut scratch);
+            let n_in = scratch.iter().filter(|&&r2| r2 < t2).count();
+            needed = adaptive_iterations(
+                params.confidence,
+                n_in as f64 / n as f64,
+                k,
+                params.max_iterations,
+            );
+            best = Some(m);
+        }
+    }
+
+    let Some(model) = best else {
+        return Ok(RansacOutput {
+            model: None,
+            inliers: vec![false; n],
+            residuals_sq: Vec::new(),
+            score: 0.0,
+            iterations,
+            hypotheses,
+            threshold_sq: t2,
+        });
+    };
+    let score = score_all(solver, &model, data, t2, &mut scratch);
+    let inliers = scratch.iter().map(|&r2| r2 < t2).collect();
+    Ok(RansacOutput {
+        model: Some(model),
+        inliers,
+        residuals_sq: scratch,
+        score,
+        iterations,
+        hypotheses,
+        threshold_sq: t2,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Point2};
+    use topomap_traits::{ModelKind, TwoViewModel};
+
+    /// A 2-point line solver on pixels (y = a x + b as a model), for testing the loop alone.
+    struct Line;
+
+    impl MinimalSolver for Line {
+        type Model = (f64, f64);
+        const SAMPLE_SIZE: usize = 2;
+        const MAX_MODELS: usize = 1;
+        fn space(&self) -> Space {
+            Space::Pixels
+        }
+        fn solve(&self, data: &Correspondences, sample: &[usize], out: &mut Vec<(f64, f64)>) {
+            let Some((a, _)) = data.pixels() else { return };
+            let (p, q) = (a[sample[0]], a[sample[1]]);
+            if (q.x - p.x).abs() < 1e-9 {
+                return;
+            }
+            let s = (q.y - p.y) / (q.x - p.x);
+            out.push((s, p.y - s * p.x));
+        }
+        fn residuals(&self, m: &(f64, f64), data: &Correspondences, out: &mut [f64]) {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = self.residual(m, data, i);
+            }
+        }
+        fn residual(&self, m: &(f64, f64), data: &Correspondences, i: usize) -> f64 {
+            let Some((a, _)) = data.pixels() else {
+                return f64::INFINITY;
+            };
+            let r = a[i].y - (m.0 * a[i].x + m.1);
+            r * r
+        }
+        fn refit(
+            &self,
+            data: &Correspondences,
+            idx: &[usize],
+            _w: Option<&[f64]>,
+            out: &mut Vec<(f64, f64)>,
+        ) {
+            let Some((a, _)) = data.pixels() else { return };
+            let n = idx.len() as f64;
+            let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+            for &i in idx {
+                sx += a[i].x;
+                sy += a[i].y;
+                sxx += a[i].x * a[i].x;
+                sxy += a[i].x * a[i].y;
+            }
+            let d = n * sxx - sx * sx;
+            if d.abs() > 1e-12 {
+                let s = (n * sxy - sx * sy) / d;
+                out.push((s, (sy - s * sx) / n));
+            }
+        }
+        fn to_two_view(&self, _: &(f64, f64), _: &Correspondences, _: &[usize]) -> TwoViewModel {
+            TwoViewModel {
+                kind: ModelKind::Homography,
+                matrix: Matrix3::identity(),
+                pose: None,
+            }
+        }
+    }
+
+    fn line_data(n: usize, outliers: usize) -> Correspondences {
+        let mut a = Vec::new();
+        for i in 0..n {
+            let x = i as f64;
+            let y = if i % (n / outliers.max(1)).max(1) == 0 && outliers > 0 {
+                (i * 7919 % 101) as f64 + 50.0
+            } else {
+                2.0 * x + 1.0 + 0.01 * ((i * 31 % 7) as f64 - 3.0)
+            };
+            a.push(Point2::new(x, y));
+        }
+        Correspondences::from_pixels(a.clone(), a).unwrap()
+    }
+
+    #[test]
+    fn recovers_planted_line_under_outliers() {
+        let data = line_data(200, 60);
+        let out = ransac(&Line, &data, &RansacParams::default(), 1).unwrap();
+        let (s, b) = out.model.unwrap();
+        assert!((s - 2.0).abs() < 1e-3 && (b - 1.0).abs() < 0.1, "{s} {b}");
+        assert!(out.inliers.iter().filter(|&&x| x).count() >= 140);
+    }
+
+    #[test]
+    fn same_seed_same_output() {
+        let data = line_data(100, 30);
+        let p = RansacParams {
+            lo_steps: 0,
+            ..Default::default()
+        };
+        let a = ransac(&Line, &data, &p, 9).unwrap();
+        let b = ransac(&Line, &data, &p, 9).unwrap();
+        assert_eq!(a.model, b.model);
+        assert_eq!(a.iterations, b.iterations);
+        assert_eq!(a.inliers, b.inliers);
+    }
+
+    #[test]
+    fn too_few_and_non_finite_are_errors() {
+        let one =
+            Correspondences::from_pixels(vec![Point2::origin()], vec![Point2::origin()]).unwrap();
+        assert!(matches!(
+            ransac(&Line, &one, &RansacParams::default(), 0),
+            Err(RobustError::TooFew { .. })
+        ));
+        let bad = Correspondences::from_pixels(
+            vec![Point2::origin(), Point2::new(f64::NAN, 0.0)],
+            vec![Point2::origin(); 2],
+        )
+        .unwrap();
+        assert!(matches!(
+            ransac(&Line, &bad, &RansacParams::default(), 0),
+            Err(RobustError::NonFinite { index: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn degenerate_data_gives_no_model() {
+        // All points on a vertical line: the line solver never produces a model.
+        let a: Vec<_> = (0..20).map(|i| Point2::new(3.0, i as f64)).collect();
+        let data = Correspondences::from_pixels(a.clone(), a).unwrap();
+        let p = RansacParams {
+            max_iterations: 50,
+            ..Default::default()
+        };
+        let out = ransac(&Line, &data, &p, 0).unwrap();
+        assert!(out.model.is_none());
+        assert_eq!(out.iterations, 50);
+    }
+
+    #[test]
+    fn adaptive_iterations_match_formula() {
+        // w = 0.5, k = 5, p = 0.999: log(0.001)/log(1 − 1/32) = 217.6 → 218.
+        assert_eq!(adaptive_iterations(0.999, 0.5, 5, 10_000), 218);
+        assert_eq!(adaptive_iterations(0.999, 1.0, 5, 10_000), 1);
+        assert_eq!(adaptive_iterations(0.999, 0.0, 5, 10_000), 10_000);
+    }
+
+    #[test]
+    fn invalid_parameters_are_rejected() {
+        let p = RansacParams {
+            threshold_px: -1.0,
+            ..Default::default()
+        };
+        assert!(p.check().is_err());
+        let p = RansacParams {
+            confidence: 1.0,
+            ..Default::default()
+        };
+        assert!(p.check().is_err());
+    }
+}

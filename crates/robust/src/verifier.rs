@@ -1,0 +1,300 @@
+//! [`RansacVerifier`]: any [`MinimalSolver`] turned into a [`Verifier`], and the four standard
+//! verifiers of the seed papers, selectable by name.
+
+use topomap_geometry::{
+    eight_point::{EightPointE, EightPointF},
+    five_point::FivePoint,
+    homography::Homography4,
+    planar::PlanarFourPoint,
+};
+use topomap_traits::{
+    Correspondences, MinimalSolver, ModelKind, Outcome, Space, Verification, Verifier,
+};
+
+use crate::{
+    RobustError,
+    degeneracy::{homography_fraction, rotation_fraction},
+    mestimator::{HuberParams, irls_huber},
+    ransac::{RansacParams, check_data, ransac, score_all},
+};
+
+/// The papers' edge rule: more than 8 matches → at least 9 inliers.
+pub const MIN_INLIERS: usize = 9;
+/// Fraction of the inliers a rotation or a homography must explain to call the pair degenerate.
+pub const DEGENERACY_FRACTION: f64 = 0.9;
+/// Default inlier threshold of the epipolar verifiers, pixels (3σ at 0.5 px noise).
+pub const EPIPOLAR_THRESHOLD_PX: f64 = 1.5;
+/// The loose homography threshold of the image-collections paper's verification, pixels.
+pub const HOMOGRAPHY_THRESHOLD_PX: f64 = 6.0;
+/// Salt mixed into the seed of the planarity test so it does not replay the main RANSAC's samples.
+const PLANARITY_SEED_SALT: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// Names accepted by [`verifier_by_name`].
+pub const VERIFIER_NAMES: [&str; 5] = [
+    "eight-point",
+    "eight-point-essential",
+    "planar",
+    "homography",
+    "five-point",
+];
+
+/// Parameters of a [`RansacVerifier`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerifierParams {
+    /// The RANSAC stage.
+    pub ransac: RansacParams,
+    /// Huber IRLS after RANSAC (`None` = off).
+    pub huber: Option<HuberParams>,
+    /// Fewer inliers than this → [`Outcome::TooFewInliers`].
+    pub min_inliers: usize,
+    /// Whether to test for pure rotation and planar scenes (epipolar models only).
+    pub detect_degeneracy: bool,
+    /// Fraction of inliers a rotation or homography must explain to name the degeneracy.
+    pub degeneracy_fraction: f64,
+}
+
+impl Default for VerifierParams {
+    fn default() -> Self {
+        VerifierParams {
+            ransac: RansacParams {
+                threshold_px: EPIPOLAR_THRESHOLD_PX,
+                ..Default::default()
+            },
+            huber: None,
+            min_inliers: MIN_INLIERS,
+            detect_degeneracy: true,
+            degeneracy_fraction: DEGENERACY_FRACTION,
+        }
+    }
+}
+
+impl VerifierParams {
+    /// Rejects nonsense parameters.
+    pub fn check(&self) -> Result<(), RobustError> {
+        self.ransac.check()?;
+        if let Some(h) = &self.huber {
+            h.check()?;
+        }
+        if !(self.degeneracy_fraction > 0.0 && self.degeneracy_fraction <= 1.0) {
+            return Err(RobustError::InvalidParameter(format!(
+                "degeneracy fraction must be in (0, 1], got {}",
+                self.degeneracy_fraction
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A robust verifier: seeded RANSAC (MSAC, LO) over a minimal solver, optional Huber IRLS, then the
+/// outcome (degeneracy tests).
+///
+/// The score of a verification is the MSAC score `Σ max(0, 1 − r²/t²)` of the final model.
+#[derive(Debug, Clone)]
+pub struct RansacVerifier<S> {
+    name: String,
+    solver: S,
+    params: VerifierParams,
+}
+
+impl<S: MinimalSolver> RansacVerifier<S> {
+    /// A verifier named `name` over `solver`. Errors: invalid parameters.
+    pub fn new(
+        name: impl Into<String>,
+        solver: S,
+        params: VerifierParams,
+    ) -> Result<Self, RobustError> {
+        params.check()?;
+        Ok(RansacVerifier {
+            name: name.into(),
+            solver,
+            params,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &VerifierParams {
+        &self.params
+    }
+
+    /// The solver.
+    pub fn solver(&self) -> &S {
+        &self.solver
+    }
+
+    /// Runs the verification with the crate's error type.
+    pub fn run(&self, data: &Correspondences, seed: u64) -> Result<Verification, RobustError> {
+        let solver = &self.solver;
+        check_data(solver, data, &self.name)?;
+        let n = data.len();
+        let out = ransac(solver, data, &self.params.ransac, seed)?;
+        let Some(mut model) = out.model else {
+            return Ok(Verification::degenerate(n, out.iterations));
+        };
+        let t2 = out.threshold_sq;
+        if let Some(h) = &self.params.huber {
+            model = irls_huber(solver, data, &model, t2.sqrt(), h);
+        }
+        let mut r2 = vec![0.0; n];
+        let score = score_all(solver, &model, data, t2, &mut r2);
+        let inliers: Vec<bool> = r2.iter().map(|&x| x < t2).collect();
+        let indices: Vec<usize> = (0..n).filter(|&i| inliers[i]).collect();
+        let two_view = solver.to_two_view(&model, data, &indices);
+        let to_px = match solver.space() {
+            Space::Pixels => 1.0,
+            Space::Bearings => 1.0 / data.angular_resolution().unwrap_or(1.0),
+        };
+        let residuals = r2.iter().map(|x| x.sqrt() * to_px).collect();
+        let calibrated = matches!(
+            two_view.kind,
+            ModelKind::Essential | ModelKind::PlanarEssential
+        );
+        let outcome = if indices.len() < self.params.min_inliers {
+            Outcome::TooFewInliers
+        } else if calibrated && two_view.pose.is_none() {
+            Outcome::Degenerate
+        } else if self.params.detect_degeneracy && two_view.kind != ModelKind::Homography {
+            let frac = self.params.degeneracy_fraction;
+            let rot_threshold = data
+                .angular_resolution()
+                .map(|r| r * self.params.ransac.threshold_px);
+            if rot_threshold.is_some_and(|t| rotation_fraction(data, &indices, t) >= frac) {
+                Outcome::PureRotation
+            } else if homography_fraction(
+                data,
+                &indices,
+                self.params.ransac.threshold_px,
+                seed ^ PLANARITY_SEED_SALT,
+            ) >= frac
+            {
+                Outcome::Planar
+            } else {
+                Outcome::Verified
+            }
+        } else {
+            Outcome::Verified
+        };
+        Ok(Verification {
+            model: Some(two_view),
+            inliers,
+            residuals,
+            score,
+            iterations: out.iterations,
+            outcome,
+        })
+    }
+}
+
+impl<S: MinimalSolver + std::fmt::Debug> Verifier for RansacVerifier<S> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn space(&self) -> Space {
+        self.solver.space()
+    }
+
+    fn min_correspondences(&self) -> usize {
+        S::SAMPLE_SIZE
+    }
+
+    fn verify(&self, data: &Correspondences, seed: u64) -> topomap_traits::Result<Verification> {
+        self.run(data, seed).map_err(Into::into)
+    }
+}
+
+fn build<S: MinimalSolver>(name: &str, solver: S, params: VerifierParams) -> RansacVerifier<S> {
+    // The default parameters are valid by construction (checked in tests).
+    RansacVerifier {
+        name: name.into(),
+        solver,
+        params,
+    }
+}
+
+/// Default parameters of the 8-point verifiers: RANSAC + Huber IRLS, as in the pruning and
+/// hierarchical-map papers.
+pub fn eight_point_params() -> VerifierParams {
+    VerifierParams {
+        huber: Some(HuberParams::default()),
+        ..Default::default()
+    }
+}
+
+/// 8-point fundamental matrix on pixels with Huber IRLS (pruning / hierarchical-map papers).
+pub fn eight_point() -> RansacVerifier<EightPointF> {
+    build("eight-point", EightPointF, eight_point_params())
+}
+
+/// 8-point essential matrix on bearings with Huber IRLS.
+pub fn eight_point_essential() -> RansacVerifier<EightPointE> {
+    build("eight-point-essential", EightPointE, eight_point_params())
+}
+
+/// Planar-motion 4-point essential matrix on bearings (navigation paper), points-in-front check.
+pub fn planar() -> RansacVerifier<PlanarFourPoint> {
+    build("planar", PlanarFourPoint, VerifierParams::default())
+}
+
+/// Default parameters of the homography verifier: a loose threshold, score = inliers.
+pub fn homography_params() -> VerifierParams {
+    VerifierParams {
+        ransac: RansacParams {
+            threshold_px: HOMOGRAPHY_THRESHOLD_PX,
+            ..Default::default()
+        },
+        detect_degeneracy: false,
+        ..Default::default()
+    }
+}
+
+/// 4-point homography with a loose threshold (image-collections paper).
+pub fn homography() -> RansacVerifier<Homography4> {
+    build("homography", Homography4, homography_params())
+}
+
+/// 5-point essential matrix on bearings with local optimization (image-collections paper).
+pub fn five_point() -> RansacVerifier<FivePoint> {
+    build("five-point", FivePoint, VerifierParams::default())
+}
+
+/// A verifier by its registry name (see [`VERIFIER_NAMES`]).
+///
+/// ```
+/// let v = topomap_robust::verifier_by_name("five-point").unwrap();
+/// assert_eq!(v.name(), "five-point");
+/// assert!(topomap_robust::verifier_by_name("seven-point").is_err());
+/// ```
+pub fn verifier_by_name(name: &str) -> Result<Box<dyn Verifier>, RobustError> {
+    Ok(match name {
+        "eight-point" => Box::new(eight_point()),
+        "eight-point-essential" => Box::new(eight_point_essential()),
+        "planar" => Box::new(planar()),
+        "homography" => Box::new(homography()),
+        "five-point" => Box::new(five_point()),
+        other => return Err(RobustError::UnknownVerifier(other.into())),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_parameters_are_valid() {
+        assert!(VerifierParams::default().check().is_ok());
+        assert!(eight_point_params().check().is_ok());
+        assert!(homography_params().check().is_ok());
+    }
+
+    #[test]
+    fn registry_knows_every_name() {
+        for name in VERIFIER_NAMES {
+            assert_eq!(verifier_by_name(name).unwrap().name(), name);
+        }
+        let err = verifier_by_name("seven-point").unwrap_err();
+        assert_eq!(
+            topomap_traits::HasErrorKind::kind(&err),
+            topomap_traits::ErrorKind::InvalidParameter
+        );
+    }
+}
