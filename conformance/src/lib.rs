@@ -1,1 +1,3 @@
-//! (being written)
+#![allow(missing_docs)]
+pub mod camera;
+pub use proptest;

@@ -11,8 +11,9 @@ use crate::Result;
 /// covers `[-0.5, width - 0.5] × [-0.5, height - 0.5]`.
 ///
 /// Contract (each statement is a conformance property in `topomap-conformance::camera`):
-/// - `round_trip`: for every pixel `p` inside the image, `project(bearing(p)?)` is `Some(q)` with
-///   `|q − p| ≤ 1e-6` px.
+/// - `round_trip`: for every pixel `p` inside the image (more than 0.001 px from its border, where an
+///   equirectangular image has its poles), `project(bearing(p)?)` is `Some(q)` with `|q − p| ≤ 1e-6`
+///   px (columns compared modulo the width when the image wraps).
 /// - `bearings_are_unit`: `bearing(p)` has norm 1 within 1e-12.
 /// - `non_finite_is_error`: a NaN or infinite pixel returns an error of kind
 ///   [`NonFinite`](crate::ErrorKind::NonFinite), never a panic.

@@ -325,13 +325,17 @@ fn real_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> usize {
         return 0;
     }
     let sturm = Sturm::new(&p, n);
-    let poly = &p[..=n];
 
     let mut found = 0;
     // Depth-first bisection over (a, b] intervals with their sign counts.
     let mut stack = [(0.0f64, 0.0f64, 0i32, 0i32); 128];
     let mut top = 0;
-    stack[0] = (-bound, bound, sturm.sign_changes(-bound), sturm.sign_changes(bound));
+    stack[0] = (
+        -bound,
+        bound,
+        sturm.sign_changes(-bound),
+        sturm.sign_changes(bound),
+    );
     top += 1;
     let mut budget = 4000;
     while top > 0 && budget > 0 && found < MAX_DEG {
@@ -343,7 +347,7 @@ fn real_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> usize {
             continue;
         }
         if count == 1 {
-            roots[found] = polish(poly, a, b);
+            roots[found] = polish(&p, a, b);
             found += 1;
             continue;
         }
@@ -368,18 +372,34 @@ fn real_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> usize {
 /// The root of `p` in `(a, b]` where it is the only one: Newton's method safeguarded by bisection
 /// (rtsafe). Falls back to Newton from the midpoint, clamped to the interval, when `p` does not
 /// change sign (a root of even multiplicity).
-fn polish(p: &[f64], a: f64, b: f64) -> f64 {
-    let deriv = |x: f64| -> (f64, f64) {
-        let mut f = 0.0;
-        let mut df = 0.0;
-        for &ci in p.iter().rev() {
-            df = df * x + f;
-            f = f * x + ci;
-        }
-        (f, df)
+fn polish(p: &[f64; MAX_DEG + 1], a: f64, b: f64) -> f64 {
+    // p′ and p″, zero-padded.
+    let mut dp = [0.0f64; MAX_DEG];
+    for i in 0..MAX_DEG {
+        dp[i] = (i + 1) as f64 * p[i + 1];
+    }
+    let mut ddp = [0.0f64; MAX_DEG - 1];
+    for i in 0..MAX_DEG - 1 {
+        ddp[i] = (i + 1) as f64 * dp[i + 1];
+    }
+    // Estrin's scheme (shorter dependency chains than Horner) for p, p′, p″ at once.
+    let deriv = |x: f64| -> (f64, f64, f64) {
+        let x2 = x * x;
+        let x4 = x2 * x2;
+        let x8 = x4 * x4;
+        let f = ((p[0] + p[1] * x) + (p[2] + p[3] * x) * x2)
+            + ((p[4] + p[5] * x) + (p[6] + p[7] * x) * x2) * x4
+            + ((p[8] + p[9] * x) + p[10] * x2) * x8;
+        let df = ((dp[0] + dp[1] * x) + (dp[2] + dp[3] * x) * x2)
+            + ((dp[4] + dp[5] * x) + (dp[6] + dp[7] * x) * x2) * x4
+            + (dp[8] + dp[9] * x) * x8;
+        let ddf = ((ddp[0] + ddp[1] * x) + (ddp[2] + ddp[3] * x) * x2)
+            + ((ddp[4] + ddp[5] * x) + (ddp[6] + ddp[7] * x) * x2) * x4
+            + ddp[8] * x8;
+        (f, df, ddf)
     };
-    let (fa, _) = deriv(a);
-    let (fb, _) = deriv(b);
+    let (fa, _, _) = deriv(a);
+    let (fb, _, _) = deriv(b);
     if fb == 0.0 {
         return b;
     }
@@ -388,7 +408,7 @@ fn polish(p: &[f64], a: f64, b: f64) -> f64 {
     let lo_negative = fa < 0.0;
     let mut x = 0.5 * (a + b);
     for _ in 0..100 {
-        let (f, df) = deriv(x);
+        let (f, df, ddf) = deriv(x);
         if f == 0.0 {
             return x;
         }
@@ -399,14 +419,22 @@ fn polish(p: &[f64], a: f64, b: f64) -> f64 {
                 hi = x;
             }
         }
-        let mut xn = x - f / df;
+        let newton = f / df;
+        // Halley's correction (cubic convergence), Newton's step when it is not a mild one.
+        let h = 1.0 - 0.5 * newton * ddf / df;
+        let dx = if h > 0.5 && h < 2.0 { newton / h } else { newton };
+        if dx.abs() <= 1e-14 * x.abs().max(1.0) {
+            // Converged: quadratic convergence makes the next step negligible.
+            return x - dx;
+        }
+        let mut xn = x - dx;
         if !(xn > lo && xn < hi) {
             if !bracketed {
                 return x;
             }
             xn = 0.5 * (lo + hi);
         }
-        let done = (xn - x).abs() <= 1e-15 * x.abs().max(1.0) || !(hi - lo > 0.0);
+        let done = !(hi - lo > 1e-15 * x.abs().max(1.0));
         x = xn;
         if done {
             break;
@@ -579,6 +607,88 @@ fn eliminate(mut m: [[f64; 20]; 10]) -> Option<[[f64; 10]; 6]> {
     Some(out)
 }
 
+/// Residuals and Jacobian of the ten cubic constraints at `(x, y, z)` (with `w = 1`).
+#[inline(always)]
+fn constraint_jacobian(
+    m: &[[f64; 20]; 10],
+    s: &Vector3<f64>,
+) -> (SMatrix<f64, 10, 1>, SMatrix<f64, 10, 3>) {
+    let px = [1.0, s.x, s.x * s.x, s.x * s.x * s.x];
+    let py = [1.0, s.y, s.y * s.y, s.y * s.y * s.y];
+    let pz = [1.0, s.z, s.z * s.z, s.z * s.z * s.z];
+    let mut mono = [0.0f64; 20];
+    let mut dx = [0.0f64; 20];
+    let mut dy = [0.0f64; 20];
+    let mut dz = [0.0f64; 20];
+    for (i, e) in DEG3.iter().enumerate() {
+        let (ex, ey, ez) = (e[0] as usize, e[1] as usize, e[2] as usize);
+        mono[i] = px[ex] * py[ey] * pz[ez];
+        if ex > 0 {
+            dx[i] = ex as f64 * px[ex - 1] * py[ey] * pz[ez];
+        }
+        if ey > 0 {
+            dy[i] = ey as f64 * px[ex] * py[ey - 1] * pz[ez];
+        }
+        if ez > 0 {
+            dz[i] = ez as f64 * px[ex] * py[ey] * pz[ez - 1];
+        }
+    }
+    let mut r = SMatrix::<f64, 10, 1>::zeros();
+    let mut j = SMatrix::<f64, 10, 3>::zeros();
+    for (k, row) in m.iter().enumerate() {
+        let (mut v, mut jx, mut jy, mut jz) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..20 {
+            v += row[i] * mono[i];
+            jx += row[i] * dx[i];
+            jy += row[i] * dy[i];
+            jz += row[i] * dz[i];
+        }
+        r[k] = v;
+        j[(k, 0)] = jx;
+        j[(k, 1)] = jy;
+        j[(k, 2)] = jz;
+    }
+    (r, j)
+}
+
+/// Gauss–Newton polishing of a solution `(x, y, z)` on the original ten cubic constraints (the
+/// degree-10 polynomial loses accuracy when roots cluster). A step is kept only when it lowers the
+/// residual; the input is returned when no step does.
+fn polish_solution(m: &[[f64; 20]; 10], mut s: Vector3<f64>) -> Vector3<f64> {
+    let (mut r, mut j) = constraint_jacobian(m, &s);
+    let mut cost = r.norm_squared();
+    for _ in 0..6 {
+        if !(cost > 0.0) {
+            break;
+        }
+        let n = j.tr_mul(&j);
+        let g = j.tr_mul(&r);
+        let Some(chol) = n.cholesky() else {
+            break;
+        };
+        let step = -chol.solve(&g);
+        if !step.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        let candidate = s + step;
+        // A small step from a regular solution: Newton's quadratic convergence makes the next
+        // one negligible, no need to verify.
+        if step.norm() <= 1e-9 * (1.0 + s.norm()) {
+            return candidate;
+        }
+        let (r2, j2) = constraint_jacobian(m, &candidate);
+        let cost2 = r2.norm_squared();
+        if !(cost2 < cost) {
+            break;
+        }
+        s = candidate;
+        r = r2;
+        j = j2;
+        cost = cost2;
+    }
+    s
+}
+
 /// Nistér's five-point solver: appends every real essential matrix `E` with `b_iᵀ E a_i = 0` for
 /// the five correspondences, each scaled to unit Frobenius norm.
 ///
@@ -619,7 +729,8 @@ pub fn five_point(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5], out: &mut Vec<Ma
         return;
     }
     let basis = null_space(a, b);
-    let Some(g) = eliminate(cubic_constraints(&basis)) else {
+    let constraints = cubic_constraints(&basis);
+    let Some(g) = eliminate(constraints) else {
         return;
     };
     // Rows of B(z): ⟨k⟩ = ⟨e⟩ − z⟨f⟩, ⟨l⟩ = ⟨g⟩ − z⟨h⟩, ⟨m⟩ = ⟨i⟩ − z⟨j⟩, each the coefficients of
@@ -660,7 +771,8 @@ pub fn five_point(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5], out: &mut Vec<Ma
         if !(v.z.abs() > 1e-14 * v.norm()) {
             continue;
         }
-        let (x, y) = (v.x / v.z, v.y / v.z);
+        let s = polish_solution(&constraints, Vector3::new(v.x / v.z, v.y / v.z, z));
+        let (x, y, z) = (s.x, s.y, s.z);
         let mut e = Matrix3::zeros();
         for r in 0..3 {
             for c in 0..3 {
@@ -907,11 +1019,7 @@ pub fn refine_pose(
             }
         }
     }
-    // Re-orthonormalize the rotation against drift.
-    RelativePose {
-        rotation: nalgebra::Rotation3::from_matrix_eps(current.rotation.matrix(), 1e-15, 10, current.rotation),
-        translation: current.translation,
-    }
+    current
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1091,5 +1199,639 @@ impl MinimalSolver for FivePoint {
             matrix,
             pose,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+        // Box–Muller.
+        let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+        let u2: f64 = rng.random_range(0.0..1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+        loop {
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let n = v.norm();
+            if n > 0.1 && n <= 1.0 {
+                return v / n;
+            }
+        }
+    }
+
+    fn random_pose(rng: &mut ChaCha8Rng, max_angle: f64) -> RelativePose {
+        RelativePose {
+            rotation: Rotation3::new(random_unit(rng) * rng.random_range(0.0..max_angle)),
+            translation: Unit::new_normalize(random_unit(rng)),
+        }
+    }
+
+    /// A planted scene: `n` points in front of both cameras. Pinhole-like (points in A's 640×480,
+    /// f = 500 field of view, depths 2–10, positive depth in B) or panoramic (all around A).
+    struct Scene {
+        pose: RelativePose,
+        a: Vec<Vector3<f64>>,
+        b: Vec<Vector3<f64>>,
+    }
+
+    fn scene(rng: &mut ChaCha8Rng, n: usize, panoramic: bool) -> Scene {
+        let pose = random_pose(rng, if panoramic { 3.0 } else { 0.5 });
+        let mut a = Vec::with_capacity(n);
+        let mut b = Vec::with_capacity(n);
+        while a.len() < n {
+            let x = if panoramic {
+                random_unit(rng) * rng.random_range(1.0..10.0)
+            } else {
+                let z = rng.random_range(2.0..10.0);
+                Vector3::new(
+                    rng.random_range(-0.64..0.64) * z,
+                    rng.random_range(-0.48..0.48) * z,
+                    z,
+                )
+            };
+            let xb = pose.rotation * x + pose.translation.into_inner();
+            if xb.norm() < 0.5 || (!panoramic && xb.z < 0.5) {
+                continue;
+            }
+            a.push(x.normalize());
+            b.push(xb.normalize());
+        }
+        Scene { pose, a, b }
+    }
+
+    fn perturb(rng: &mut ChaCha8Rng, v: &Vector3<f64>, sigma: f64) -> Vector3<f64> {
+        let (e1, e2) = tangent_basis(v);
+        (v + e1 * (sigma * gaussian(rng)) + e2 * (sigma * gaussian(rng))).normalize()
+    }
+
+    fn first5(v: &[Vector3<f64>]) -> [Vector3<f64>; 5] {
+        [v[0], v[1], v[2], v[3], v[4]]
+    }
+
+    fn max_epipolar(e: &Matrix3<f64>, a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(ai, bi)| (bi.transpose() * e * ai)[0].abs())
+            .fold(0.0, f64::max)
+    }
+
+    fn distance_to_truth(e: &Matrix3<f64>, pose: &RelativePose) -> f64 {
+        let t = essential_from_pose(pose);
+        let t = t / t.norm();
+        (e - t).norm().min((e + t).norm())
+    }
+
+    #[test]
+    fn recovers_planted_essential_noise_free() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut missed = 0;
+        let trials = 2000;
+        let mut worst = 0.0f64;
+        for trial in 0..trials {
+            let s = scene(&mut rng, 5, trial % 2 == 1);
+            let (a, b) = (first5(&s.a), first5(&s.b));
+            let mut out = Vec::new();
+            five_point(&a, &b, &mut out);
+            assert!(out.len() <= 10);
+            for e in &out {
+                assert!((e.norm() - 1.0).abs() < 1e-12);
+                assert!(max_epipolar(e, &a, &b) < 1e-9);
+            }
+            let best = out
+                .iter()
+                .map(|e| distance_to_truth(e, &s.pose))
+                .fold(f64::INFINITY, f64::min);
+            if best > 1e-6 {
+                missed += 1;
+            } else {
+                worst = worst.max(best);
+            }
+        }
+        println!("missed {missed} of {trials}, worst recovered distance {worst:e}");
+        assert!(
+            missed == 0,
+            "missed the planted E in {missed} of {trials} scenes"
+        );
+    }
+
+    #[test]
+    fn solutions_are_essential_matrices() {
+        // Every returned E has two equal singular values and a zero one.
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for trial in 0..300 {
+            let s = scene(&mut rng, 5, trial % 2 == 0);
+            let mut out = Vec::new();
+            five_point(&first5(&s.a), &first5(&s.b), &mut out);
+            for e in &out {
+                let sv = e.singular_values();
+                let mut sv: Vec<f64> = sv.iter().copied().collect();
+                sv.sort_by(|x, y| y.total_cmp(x));
+                assert!((sv[0] - sv[1]).abs() < 1e-6 && sv[2] < 1e-6, "{sv:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn never_more_than_ten_solutions() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut out = Vec::new();
+        for _ in 0..2000 {
+            // Random unrelated bearings (no planted model).
+            let a = [0; 5].map(|_| random_unit(&mut rng));
+            let b = [0; 5].map(|_| random_unit(&mut rng));
+            out.clear();
+            five_point(&a, &b, &mut out);
+            assert!(out.len() <= 10);
+            assert!(out.iter().all(|e| e.iter().all(|v| v.is_finite())));
+        }
+    }
+
+    #[test]
+    fn degenerate_samples_do_not_panic() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut out = Vec::new();
+        // Five identical correspondences.
+        let a = [Vector3::z(); 5];
+        let b = [Vector3::new(0.1, 0.0, 1.0).normalize(); 5];
+        five_point(&a, &b, &mut out);
+        assert!(out.len() <= 10 && out.iter().all(|e| e.iter().all(|v| v.is_finite())));
+        // All points on one plane through both centres: one epipolar plane for all.
+        for _ in 0..100 {
+            let pose = random_pose(&mut rng, 0.5);
+            let c = pose.direction_to_other();
+            let n = c.cross(&random_unit(&mut rng)).normalize();
+            let pts = [0; 5].map(|_| {
+                let v = random_unit(&mut rng);
+                (v - n * n.dot(&v)) * rng.random_range(1.0..5.0)
+            });
+            let a = pts.map(|x| x.normalize());
+            let b = pts.map(|x| (pose.rotation * x + pose.translation.into_inner()).normalize());
+            out.clear();
+            five_point(&a, &b, &mut out);
+            assert!(out.len() <= 10 && out.iter().all(|e| e.iter().all(|v| v.is_finite())));
+        }
+        // Zero bearings.
+        out.clear();
+        five_point(&[Vector3::zeros(); 5], &[Vector3::zeros(); 5], &mut out);
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn non_finite_input_appends_nothing() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let s = scene(&mut rng, 5, false);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for k in 0..5 {
+                let (mut a, mut b) = (first5(&s.a), first5(&s.b));
+                a[k].x = bad;
+                let mut out = Vec::new();
+                five_point(&a, &b, &mut out);
+                assert!(out.is_empty());
+                a = first5(&s.a);
+                b[k].z = bad;
+                five_point(&a, &b, &mut out);
+                assert!(out.is_empty());
+            }
+        }
+    }
+
+    #[test]
+    fn real_roots_of_known_polynomial() {
+        // (z − 1)(z + 2)(z − 0.5)(z² + 1) · 3: real roots −2, 0.5, 1.
+        let roots_in = [1.0, -2.0, 0.5];
+        let mut c = [0.0f64; 11];
+        c[0] = 3.0;
+        for r in roots_in {
+            let mut n = [0.0f64; 11];
+            for i in 0..10 {
+                n[i + 1] += c[i];
+                n[i] -= r * c[i];
+            }
+            c = n;
+        }
+        let mut n = [0.0f64; 11];
+        for i in 0..9 {
+            n[i + 2] += c[i];
+            n[i] += c[i];
+        }
+        let mut roots = [0.0; 10];
+        let k = real_roots(&n, &mut roots);
+        let mut got: Vec<f64> = roots[..k].to_vec();
+        got.sort_by(f64::total_cmp);
+        assert_eq!(got.len(), 3, "{got:?}");
+        for (g, w) in got.iter().zip([-2.0, 0.5, 1.0]) {
+            assert!((g - w).abs() < 1e-12, "{got:?}");
+        }
+        assert_eq!(real_roots(&[0.0; 11], &mut roots), 0);
+        assert_eq!(real_roots(&[f64::NAN; 11], &mut roots), 0);
+    }
+
+    /// Rotation and translation errors (degrees) of the refined pose over several seeds.
+    fn refine_errors(
+        seed: u64,
+        n: usize,
+        panoramic: bool,
+        start_from_truth: bool,
+    ) -> (f64, f64, f64, f64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let s = scene(&mut rng, n, panoramic);
+        let sigma = 0.001;
+        let a: Vec<_> = s.a.iter().map(|v| perturb(&mut rng, v, sigma)).collect();
+        let b: Vec<_> = s.b.iter().map(|v| perturb(&mut rng, v, sigma)).collect();
+        let start = if start_from_truth {
+            s.pose
+        } else {
+            RelativePose {
+                rotation: s.pose.rotation * Rotation3::new(random_unit(&mut rng) * 0.03),
+                translation: Unit::new_normalize(
+                    s.pose.translation.into_inner() + random_unit(&mut rng) * 0.1,
+                ),
+            }
+        };
+        let idx: Vec<usize> = (0..n).collect();
+        let refined = refine_pose(&start, &a, &b, &idx, None, 30);
+        let e0 = essential_from_pose(&s.pose);
+        let e1 = essential_from_pose(&refined);
+        let c_true = pose_cost(&e0, &a, &b, &idx, None);
+        let c_ref = pose_cost(&e1, &a, &b, &idx, None);
+        (
+            refined.rotation_error(&s.pose).to_degrees(),
+            refined.translation_error(&s.pose).to_degrees(),
+            c_ref,
+            c_true,
+        )
+    }
+
+    #[test]
+    fn refine_reduces_error_of_perturbed_pose_under_noise() {
+        for panoramic in [false, true] {
+            let mut rot = Vec::new();
+            let mut tra = Vec::new();
+            for seed in 0..100 {
+                let (r, t, c_ref, c_true) = refine_errors(seed, 500, panoramic, false);
+                // The refined pose fits the noisy data at least as well as the truth.
+                assert!(
+                    c_ref <= c_true * (1.0 + 1e-9),
+                    "seed {seed}: {c_ref} > {c_true}"
+                );
+                // Started ≈1.7° and ≈5.7° away.
+                assert!(
+                    r < 0.1 && t < 0.6,
+                    "seed {seed} panoramic {panoramic}: {r}° {t}°"
+                );
+                rot.push(r);
+                tra.push(t);
+            }
+            rot.sort_by(f64::total_cmp);
+            tra.sort_by(f64::total_cmp);
+            println!(
+                "panoramic {panoramic}: rotation error median {:.4}° p90 {:.4}°, translation \
+                 median {:.4}° p90 {:.4}°",
+                rot[50], rot[90], tra[50], tra[90]
+            );
+            assert!(
+                rot[50] < 0.026 && tra[50] < 0.12,
+                "medians {} {}",
+                rot[50],
+                tra[50]
+            );
+        }
+    }
+
+    #[test]
+    fn refine_leaves_pose_unchanged_on_bad_input() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let s = scene(&mut rng, 20, false);
+        let idx: Vec<usize> = (0..20).collect();
+        // Mismatched weights, empty indices, out-of-bounds indices, zero iterations.
+        assert_eq!(
+            refine_pose(&s.pose, &s.a, &s.b, &idx, Some(&[1.0; 3]), 10),
+            s.pose
+        );
+        assert_eq!(refine_pose(&s.pose, &s.a, &s.b, &[], None, 10), s.pose);
+        assert_eq!(
+            refine_pose(&s.pose, &s.a, &s.b, &[100, 200], None, 10),
+            s.pose
+        );
+        // Non-finite bearings and weights are skipped; never NaN.
+        let mut a = s.a.clone();
+        a[3] = Vector3::repeat(f64::NAN);
+        let mut w = vec![1.0; 20];
+        w[5] = f64::NAN;
+        w[6] = f64::INFINITY;
+        w[7] = -1.0;
+        let start = RelativePose {
+            rotation: s.pose.rotation * Rotation3::new(Vector3::new(0.01, 0.0, 0.0)),
+            translation: s.pose.translation,
+        };
+        let r = refine_pose(&start, &a, &s.b, &idx, Some(&w), 20);
+        assert!(r.rotation.matrix().iter().all(|v| v.is_finite()));
+        assert!(r.rotation_error(&s.pose) < 1e-8);
+        // A non-finite starting pose is returned as is, without panicking.
+        let nan_pose = RelativePose {
+            rotation: Rotation3::from_matrix_unchecked(Matrix3::repeat(f64::NAN)),
+            translation: s.pose.translation,
+        };
+        let out = refine_pose(&nan_pose, &s.a, &s.b, &idx, None, 5);
+        assert!(out.rotation.matrix().iter().all(|v| v.is_nan()));
+        // All points identical: degenerate normal equations, finite result.
+        let a = vec![Vector3::z(); 20];
+        let b = vec![Vector3::z(); 20];
+        let r = refine_pose(&s.pose, &a, &b, &idx, None, 10);
+        assert!(r.rotation.matrix().iter().all(|v| v.is_finite()));
+        assert!(r.translation.iter().all(|v| v.is_finite()));
+    }
+
+    fn correspondences(s: &Scene) -> Correspondences {
+        Correspondences::from_bearings(s.a.clone(), s.b.clone(), 1.0 / 500.0).unwrap()
+    }
+
+    #[test]
+    fn kernel_recovers_planted_model_and_checks_cheirality() {
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        let solver = FivePoint;
+        assert_eq!(solver.space(), Space::Bearings);
+        for trial in 0..50 {
+            let s = scene(&mut rng, 30, trial % 2 == 0);
+            let data = correspondences(&s);
+            let sample = [3, 7, 11, 19, 25];
+            let mut models = Vec::new();
+            solver.solve(&data, &sample, &mut models);
+            assert!(models.len() <= FivePoint::MAX_MODELS);
+            let mut res = vec![0.0; data.len()];
+            let good: Vec<_> = models
+                .iter()
+                .filter(|m| {
+                    solver.residuals(m, &data, &mut res);
+                    res.iter().all(|&r| r < 1e-18)
+                })
+                .collect();
+            assert!(!good.is_empty(), "trial {trial}");
+            let m = good[0];
+            assert!(solver.model_ok(m, &data, &sample));
+            let all: Vec<usize> = (0..data.len()).collect();
+            let tv = solver.to_two_view(m, &data, &all);
+            assert_eq!(tv.kind, ModelKind::Essential);
+            assert!((tv.matrix.norm() - 1.0).abs() < 1e-12);
+            let pose = tv.pose.unwrap();
+            assert!(pose.rotation_error(&s.pose) < 1e-6 && pose.translation_error(&s.pose) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn kernel_rejects_models_failing_cheirality() {
+        // Planted E with B's points mirrored behind: the sign-flipped pose has no decomposition with
+        // all points in front... use antipodal bearings in B, which keep bᵀEa = 0.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let s = scene(&mut rng, 5, false);
+        let mut b = s.b.clone();
+        b[0] = -b[0];
+        b[1] = -b[1];
+        let data = Correspondences::from_bearings(s.a.clone(), b, 1e-3).unwrap();
+        let e = essential_from_pose(&s.pose);
+        assert!(!FivePoint.model_ok(&e, &data, &[0, 1, 2, 3, 4]));
+    }
+
+    #[test]
+    fn kernel_without_bearings_appends_nothing() {
+        let data = Correspondences::from_pixels(
+            vec![nalgebra::Point2::new(1.0, 2.0); 6],
+            vec![nalgebra::Point2::new(1.0, 2.0); 6],
+        )
+        .unwrap();
+        let mut out = Vec::new();
+        FivePoint.solve(&data, &[0, 1, 2, 3, 4], &mut out);
+        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &mut out);
+        assert!(out.is_empty());
+        let mut res = vec![0.0; 6];
+        FivePoint.residuals(&Matrix3::identity(), &data, &mut res);
+        assert!(res.iter().all(|r| r.is_infinite()));
+        assert!(!FivePoint.model_ok(&Matrix3::identity(), &data, &[0, 1, 2, 3, 4]));
+        // Out-of-bounds and short samples.
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let data = correspondences(&scene(&mut rng, 10, false));
+        FivePoint.solve(&data, &[0, 1, 2, 3, 40], &mut out);
+        FivePoint.solve(&data, &[0, 1, 2], &mut out);
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn kernel_refit_is_accurate_under_noise() {
+        let solver = FivePoint;
+        for seed in 0..20 {
+            let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
+            let s = scene(&mut rng, 500, seed % 2 == 1);
+            let a: Vec<_> = s.a.iter().map(|v| perturb(&mut rng, v, 0.001)).collect();
+            let b: Vec<_> = s.b.iter().map(|v| perturb(&mut rng, v, 0.001)).collect();
+            let data = Correspondences::from_bearings(a, b, 0.002).unwrap();
+            let idx: Vec<usize> = (0..500).collect();
+            let weights = vec![0.8; 500];
+            for w in [None, Some(&weights[..])] {
+                let mut out = Vec::new();
+                solver.refit(&data, &idx, w, &mut out);
+                assert_eq!(out.len(), 1);
+                let tv = solver.to_two_view(&out[0], &data, &idx);
+                let pose = tv.pose.unwrap();
+                let (r, t) = (
+                    pose.rotation_error(&s.pose).to_degrees(),
+                    pose.translation_error(&s.pose).to_degrees(),
+                );
+                assert!(r < 0.1 && t < 0.6, "seed {seed}: {r}° {t}°");
+            }
+            // Mismatched weights: no model.
+            let mut out = Vec::new();
+            solver.refit(&data, &idx, Some(&[1.0; 4]), &mut out);
+            assert!(out.is_empty());
+        }
+    }
+
+    #[test]
+    fn kernel_refit_with_few_points_uses_five_point_start() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let s = scene(&mut rng, 6, false);
+        let data = correspondences(&s);
+        let mut out = Vec::new();
+        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &mut out);
+        assert_eq!(out.len(), 1);
+        assert!(distance_to_truth(&out[0], &s.pose) < 1e-6);
+    }
+
+    #[test]
+    #[ignore]
+    fn timing_five_point() {
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let samples: Vec<_> = (0..2000)
+            .map(|i| {
+                let s = scene(&mut rng, 5, i % 2 == 0);
+                (first5(&s.a), first5(&s.b))
+            })
+            .collect();
+        let mut out = Vec::with_capacity(10);
+        let mut per_round = Vec::new();
+        let mut total_models = 0usize;
+        for _ in 0..25 {
+            let t0 = std::time::Instant::now();
+            for (a, b) in &samples {
+                out.clear();
+                five_point(a, b, &mut out);
+                total_models += out.len();
+            }
+            per_round.push(t0.elapsed().as_secs_f64() / samples.len() as f64 * 1e6);
+        }
+        per_round.sort_by(f64::total_cmp);
+        println!(
+            "five_point: median {:.3} µs/solve (min {:.3}), {:.2} models/solve",
+            per_round[per_round.len() / 2],
+            per_round[0],
+            total_models as f64 / (25.0 * samples.len() as f64)
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(78);
+        let s = scene(&mut rng, 500, false);
+        let idx: Vec<usize> = (0..500).collect();
+        let start = RelativePose {
+            rotation: s.pose.rotation * Rotation3::new(Vector3::new(0.01, 0.02, 0.0)),
+            translation: Unit::new_normalize(
+                s.pose.translation.into_inner() + Vector3::new(0.05, 0.0, 0.0),
+            ),
+        };
+        let t0 = std::time::Instant::now();
+        for _ in 0..100 {
+            std::hint::black_box(refine_pose(&start, &s.a, &s.b, &idx, None, 30));
+        }
+        println!(
+            "refine_pose (500 points, 30 iterations max): {:.1} µs",
+            t0.elapsed().as_secs_f64() / 100.0 * 1e6
+        );
+    }
+
+    #[test]
+    #[ignore]
+    fn debug_precision() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for trial in 0..2000 {
+            let s = scene(&mut rng, 5, trial % 2 == 1);
+            let (a, b) = (first5(&s.a), first5(&s.b));
+            let mut out = Vec::new();
+            five_point(&a, &b, &mut out);
+            let best = out.iter().map(|e| distance_to_truth(e, &s.pose)).fold(f64::INFINITY, f64::min);
+            if best > 1e-10 {
+                let basis = null_space(&a, &b);
+                let et = essential_from_pose(&s.pose);
+                let c: Vec<f64> = basis.iter().map(|bv| (0..9).map(|i| bv[i] * et[(i / 3, i % 3)]).sum()).collect();
+                let zt = c[2] / c[3];
+                println!("trial {trial}: best {best:e} coeffs {c:?} true z {zt} x {} y {} nsol {}", c[0]/c[3], c[1]/c[3], out.len());
+                let g = eliminate(cubic_constraints(&basis)).unwrap();
+                let row = |e: &[f64; 10], f: &[f64; 10]| -> ([f64; 4], [f64; 4], [f64; 5]) {
+                    (
+                        [e[2], e[1] - f[2], e[0] - f[1], -f[0]],
+                        [e[5], e[4] - f[5], e[3] - f[4], -f[3]],
+                        [e[9], e[8] - f[9], e[7] - f[8], e[6] - f[7], -f[6]],
+                    )
+                };
+                let (kx, ky, k1) = row(&g[0], &g[1]);
+                let (lx, ly, l1) = row(&g[2], &g[3]);
+                let (mx, my, m1) = row(&g[4], &g[5]);
+                let c0: [f64; 8] = psub(&pmul(&ly, &m1), &pmul(&l1, &my));
+                let c1: [f64; 8] = psub(&pmul(&lx, &m1), &pmul(&l1, &mx));
+                let c2: [f64; 7] = psub(&pmul(&lx, &my), &pmul(&ly, &mx));
+                let t0: [f64; 11] = pmul(&kx, &c0);
+                let t1: [f64; 11] = pmul(&ky, &c1);
+                let t2: [f64; 11] = pmul(&k1, &c2);
+                let mut poly = [0.0f64; 11];
+                for i in 0..11 {
+                    poly[i] = t0[i] - t1[i] + t2[i];
+                }
+                let mut roots = [0.0; 10];
+                let n = real_roots(&poly, &mut roots);
+                println!("  poly {poly:?}");
+                println!("  p(zt) = {:e}, roots {:?}", horner(&poly, zt), &roots[..n]);
+                for r in &roots[..n] { print!(" {:e}", horner(&poly, *r)); }
+                println!();
+                let mut p = [0.0; 11]; for i in 0..11 { p[i] = poly[i] / poly[10]; }
+                let st = Sturm::new(&p, 10);
+                let (xt, yt) = (c[0]/c[3], c[1]/c[3]);
+                let mono = |x: f64, y: f64, z: f64| -> [f64; 20] { let mut m = [0.0; 20]; for (i, e) in DEG3.iter().enumerate() { m[i] = x.powi(e[0] as i32) * y.powi(e[1] as i32) * z.powi(e[2] as i32); } m };
+                let mt = mono(xt, yt, zt);
+                let a0 = cubic_constraints(&basis);
+                let r0: Vec<f64> = a0.iter().map(|row| row.iter().zip(&mt).map(|(p, q)| p * q).sum::<f64>()).collect();
+                let rr: Vec<f64> = g.iter().enumerate().map(|(k, row)| mt[4 + k] + row.iter().zip(&mt[10..]).map(|(p, q)| p * q).sum::<f64>()).collect();
+                println!("  orig residual {r0:?}\n  reduced residual {rr:?}");
+                let bz = |z: f64| { let rk = Vector3::new(horner(&kx, z), horner(&ky, z), horner(&k1, z));
+                    let rl = Vector3::new(horner(&lx, z), horner(&ly, z), horner(&l1, z));
+                    let rm = Vector3::new(horner(&mx, z), horner(&my, z), horner(&m1, z));
+                    Matrix3::from_rows(&[rk.transpose(), rl.transpose(), rm.transpose()]) };
+                println!("  det B(zt) = {:e}, B(zt)*(x,y,1) = {:?}", bz(zt).determinant(), (bz(zt) * Vector3::new(xt, yt, 1.0)).as_slice());
+                let mut left = nalgebra::SMatrix::<f64, 10, 10>::zeros();
+                for i in 0..10 { for j in 0..10 { left[(i, j)] = a0[i][j]; } }
+                let sv = left.singular_values();
+                println!("  cond left {:e}", sv.max() / sv.min());
+                println!("  sturm len {} degs {:?}", st.len, &st.degs[..st.len]);
+            }
+        }
+    }
+
+    #[test]
+    #[ignore]
+    fn timing_stages() {
+        use std::hint::black_box;
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let samples: Vec<_> = (0..2000)
+            .map(|i| {
+                let s = scene(&mut rng, 5, i % 2 == 0);
+                (first5(&s.a), first5(&s.b))
+            })
+            .collect();
+        let bases: Vec<_> = samples.iter().map(|(a, b)| null_space(a, b)).collect();
+        let cons: Vec<_> = bases.iter().map(cubic_constraints).collect();
+        let reds: Vec<_> = cons.iter().map(|c| eliminate(*c).unwrap()).collect();
+        let time = |name: &str, f: &mut dyn FnMut()| {
+            let t0 = std::time::Instant::now();
+            for _ in 0..10 { f(); }
+            println!("{name}: {:.3} µs", t0.elapsed().as_secs_f64() / 10.0 / 2000.0 * 1e6);
+        };
+        time("null_space", &mut || for (a, b) in &samples { black_box(null_space(black_box(a), black_box(b))); });
+        time("cubic_constraints", &mut || for bs in &bases { black_box(cubic_constraints(black_box(bs))); });
+        time("eliminate", &mut || for c in &cons { black_box(eliminate(black_box(*c))); });
+        let polys: Vec<[f64; 11]> = reds.iter().map(|g| {
+            let row = |e: &[f64; 10], f: &[f64; 10]| -> ([f64; 4], [f64; 4], [f64; 5]) {
+                ([e[2], e[1] - f[2], e[0] - f[1], -f[0]], [e[5], e[4] - f[5], e[3] - f[4], -f[3]],
+                 [e[9], e[8] - f[9], e[7] - f[8], e[6] - f[7], -f[6]])
+            };
+            let (kx, ky, k1) = row(&g[0], &g[1]);
+            let (lx, ly, l1) = row(&g[2], &g[3]);
+            let (mx, my, m1) = row(&g[4], &g[5]);
+            let c0: [f64; 8] = psub(&pmul(&ly, &m1), &pmul(&l1, &my));
+            let c1: [f64; 8] = psub(&pmul(&lx, &m1), &pmul(&l1, &mx));
+            let c2: [f64; 7] = psub(&pmul(&lx, &my), &pmul(&ly, &mx));
+            let t0: [f64; 11] = pmul(&kx, &c0);
+            let t1: [f64; 11] = pmul(&ky, &c1);
+            let t2: [f64; 11] = pmul(&k1, &c2);
+            let mut poly = [0.0f64; 11];
+            for i in 0..11 { poly[i] = t0[i] - t1[i] + t2[i]; }
+            poly
+        }).collect();
+        time("real_roots", &mut || for p in &polys { let mut r = [0.0; 10]; black_box(real_roots(black_box(p), &mut r)); });
+        time("sturm build", &mut || for p in &polys { let mut q = *p; let l = q[10]; for v in q.iter_mut() { *v /= l; } black_box(Sturm::new(black_box(&q), 10)); });
+        let sturms: Vec<Sturm> = polys.iter().map(|p| { let mut q = *p; let l = q[10]; for v in q.iter_mut() { *v /= l; } Sturm::new(&q, 10) }).collect();
+        time("10 sign changes", &mut || for st in &sturms { for i in 0..10 { black_box(st.sign_changes(black_box(i as f64 * 0.3 - 1.5))); } });
+        time("30 polish its", &mut || for p in &polys { let mut q = *p; let l = q[10]; for v in q.iter_mut() { *v /= l; } for i in 0..6 { black_box(polish(&q, black_box(i as f64 * 0.3 - 1.5), black_box(i as f64 * 0.3 - 1.2))); } });
+        let mut total = 0;
+        time("polish (all roots)", &mut || for (p, c) in polys.iter().zip(&cons) {
+            let mut r = [0.0; 10];
+            let n = real_roots(p, &mut r);
+            for z in &r[..n] { total += 1; black_box(polish_solution(c, Vector3::new(0.1, 0.2, *z))); }
+        });
+        println!("{total}");
     }
 }

@@ -434,26 +434,25 @@ impl MinimalSolver for PlanarFourPoint {
     }
 
     fn residuals(&self, model: &PlanarModel, data: &Correspondences, out: &mut [f64]) {
-        let Some((a, b)) = data.bearings() else {
-            out.fill(f64::INFINITY);
-            return;
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.residual(model, data, i);
+        }
+    }
+
+    fn residual(&self, model: &PlanarModel, data: &Correspondences, i: usize) -> f64 {
+        let Some((pa, pb)) = data.bearings().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) else {
+            return f64::INFINITY;
         };
+        if !pa.iter().chain(pb.iter()).all(|v| v.is_finite()) {
+            return f64::INFINITY;
+        }
         let r = &model.pose.pose.rotation;
         let t = model.pose.pose.translation.into_inner();
-        let mut pairs = a.iter().zip(b);
-        for o in out.iter_mut() {
-            *o = match pairs.next() {
-                Some((pa, pb)) if pa.iter().chain(pb.iter()).all(|v| v.is_finite()) => {
-                    if in_front(r, &t, pa, pb) == Some(false) {
-                        f64::INFINITY
-                    } else {
-                        let s = sampson_bearing_sq(&model.matrix, pa, pb);
-                        if s.is_nan() { f64::INFINITY } else { s }
-                    }
-                }
-                _ => f64::INFINITY,
-            };
+        if in_front(r, &t, pa, pb) == Some(false) {
+            return f64::INFINITY;
         }
+        let s = sampson_bearing_sq(&model.matrix, pa, pb);
+        if s.is_nan() { f64::INFINITY } else { s }
     }
 
     fn refit(

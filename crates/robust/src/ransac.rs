@@ -429,7 +429,8 @@ mod tests {
         let out = ransac(&Line, &data, &RansacParams::default(), 1).unwrap();
         let (s, b) = out.model.unwrap();
         assert!((s - 2.0).abs() < 1e-3 && (b - 1.0).abs() < 0.1, "{s} {b}");
-        assert!(out.inliers.iter().filter(|&&x| x).count() >= 140);
+        // 67 of the 200 points (every third) are outliers.
+        assert!(out.inliers.iter().filter(|&&x| x).count() >= 133);
     }
 
     #[test]

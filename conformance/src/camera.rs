@@ -1,0 +1,365 @@
+//! Conformance suite for [`CameraModel`]: one property function per statement of the trait's
+//! contract (see `topomap_traits::camera`), input strategies, and the [`camera_conformance!`](crate::camera_conformance)
+//! macro that turns them into tests for any camera.
+//!
+//! ```ignore
+//! // tests/conformance_camera.rs of a crate that implements CameraModel:
+//! topomap_conformance::camera_conformance!(my_camera, my_crate::MyCamera::new(640, 480));
+//! // A camera with a limited field of view can also check that it sees nothing where it is blind:
+//! topomap_conformance::camera_conformance!(my_pinhole, my_crate::Pin::new(), blind = |d| d.z <= 0.0);
+//! ```
+//!
+//! The property functions take the camera as `&dyn CameraModel` and return
+//! `Result<(), TestCaseError>` (failing through `prop_assert!`), so they can also be called from
+//! hand-written `proptest!` blocks with other strategies.
+
+use nalgebra::{Point2, Vector3};
+use proptest::prelude::*;
+use proptest::test_runner::{Config as ProptestConfig, TestCaseError};
+use topomap_traits::{CameraModel, ErrorKind, HasErrorKind};
+
+/// Items the [`camera_conformance!`](crate::camera_conformance) macro refers to; not a public API.
+#[doc(hidden)]
+pub mod __private {
+    pub use nalgebra::Vector3;
+    pub use topomap_traits::CameraModel;
+}
+
+/// Largest accepted round-trip error in pixels (contract statement `round_trip`).
+pub const ROUND_TRIP_TOLERANCE_PX: f64 = 1e-6;
+
+/// Largest accepted deviation of a bearing's norm from 1 (contract statement `bearings_are_unit`).
+pub const UNIT_TOLERANCE: f64 = 1e-12;
+
+/// Pixels this close (in pixels) to the image border are left out of [`round_trip`]: the border of
+/// an equirectangular image is a pole, where every column maps to the same direction, so the column
+/// cannot be recovered there.
+pub const EDGE_MARGIN_PX: f64 = 1e-3;
+
+/// The proptest configuration of the generated tests: proptest's defaults with 64 cases unless the
+/// `PROPTEST_CASES` environment variable says otherwise.
+pub fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(64),
+        ..ProptestConfig::default()
+    }
+}
+
+/// The pixel at fractions `(u, v)` ∈ [0, 1]² of the image rectangle
+/// `[−0.5 + margin, width − 0.5 − margin] × [−0.5 + margin, height − 0.5 − margin]`.
+pub fn pixel_at(camera: &dyn CameraModel, u: f64, v: f64, margin: f64) -> Point2<f64> {
+    let span = |size: u32, f: f64| {
+        let lo = -0.5 + margin;
+        let hi = f64::from(size) - 0.5 - margin;
+        lo + (hi - lo) * f.clamp(0.0, 1.0)
+    };
+    Point2::new(span(camera.width(), u), span(camera.height(), v))
+}
+
+/// The unit vector along `v` without overflow or underflow for huge or tiny vectors.
+fn unit(v: &Vector3<f64>) -> Vector3<f64> {
+    (v / v.amax()).normalize()
+}
+
+/// The angle between two non-zero vectors, accurate also for tiny angles.
+fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let (a, b) = (unit(a), unit(b));
+    a.cross(&b).norm().atan2(a.dot(&b))
+}
+
+/// Contract statement `round_trip`: for every pixel `p` inside the image, `project(bearing(p)?)` is
+/// `Some(q)` with `|q − p| ≤ 1e-6` px (columns compared modulo the width when the camera
+/// [wraps horizontally](CameraModel::wraps_horizontally)).
+///
+/// `u, v` ∈ [0, 1] are mapped to a pixel by [`pixel_at`] with margin [`EDGE_MARGIN_PX`].
+pub fn round_trip(camera: &dyn CameraModel, u: f64, v: f64) -> Result<(), TestCaseError> {
+    let p = pixel_at(camera, u, v, EDGE_MARGIN_PX);
+    let b = camera.bearing(p);
+    prop_assert!(b.is_ok(), "bearing({p:?}) failed: {:?}", b.err());
+    let Ok(b) = b else { return Ok(()) };
+    let q = camera.project(&b);
+    prop_assert!(q.is_some(), "project(bearing({p:?}) = {b:?}) is None");
+    let Some(q) = q else { return Ok(()) };
+    let mut dx = q.x - p.x;
+    if camera.wraps_horizontally() {
+        let w = f64::from(camera.width());
+        dx = (dx + 0.5 * w).rem_euclid(w) - 0.5 * w;
+    }
+    let err = dx.hypot(q.y - p.y);
+    prop_assert!(
+        err <= ROUND_TRIP_TOLERANCE_PX,
+        "round trip {p:?} → {b:?} → {q:?}: error {err:e} px > {ROUND_TRIP_TOLERANCE_PX:e}"
+    );
+    Ok(())
+}
+
+/// Contract statement `bearings_are_unit`: `bearing(p)` has norm 1 within 1e-12.
+///
+/// `u, v` ∈ [0, 1] are mapped by [`pixel_at`] onto the whole image rectangle (no margin); the
+/// bearing of a pixel inside the image must exist.
+pub fn bearings_are_unit(camera: &dyn CameraModel, u: f64, v: f64) -> Result<(), TestCaseError> {
+    let p = pixel_at(camera, u, v, 0.0);
+    let b = camera.bearing(p);
+    prop_assert!(b.is_ok(), "bearing({p:?}) failed: {:?}", b.err());
+    let Ok(b) = b else { return Ok(()) };
+    let dev = (b.norm() - 1.0).abs();
+    prop_assert!(
+        dev <= UNIT_TOLERANCE,
+        "bearing({p:?}) = {b:?} has norm 1 {dev:+e}"
+    );
+    Ok(())
+}
+
+/// Contract statement `non_finite_is_error`: a NaN or infinite pixel returns an error of kind
+/// [`ErrorKind::NonFinite`], never a panic. `pixel` must have a non-finite coordinate (see
+/// [`non_finite_pixel`]).
+pub fn non_finite_is_error(
+    camera: &dyn CameraModel,
+    pixel: Point2<f64>,
+) -> Result<(), TestCaseError> {
+    prop_assume!(!(pixel.x.is_finite() && pixel.y.is_finite()));
+    match camera.bearing(pixel) {
+        Ok(b) => prop_assert!(false, "bearing({pixel:?}) = {b:?}, expected an error"),
+        Err(e) => prop_assert_eq!(
+            e.kind(),
+            ErrorKind::NonFinite,
+            "bearing({:?}) failed with the wrong kind: {}",
+            pixel,
+            e
+        ),
+    }
+    Ok(())
+}
+
+/// Contract statement `zero_bearing_projects_to_none`: `project` of a zero or non-finite vector is
+/// `None`. `direction` must be zero or non-finite (see [`zero_or_non_finite_direction`]).
+pub fn zero_bearing_projects_to_none(
+    camera: &dyn CameraModel,
+    direction: Vector3<f64>,
+) -> Result<(), TestCaseError> {
+    prop_assume!(direction.iter().any(|c| !c.is_finite()) || direction.iter().all(|&c| c == 0.0));
+    let q = camera.project(&direction);
+    prop_assert!(q.is_none(), "project({direction:?}) = {q:?}, expected None");
+    Ok(())
+}
+
+/// Contract statement `angular_resolution_positive`: `angular_resolution()` is finite and positive.
+pub fn angular_resolution_positive(camera: &dyn CameraModel) -> Result<(), TestCaseError> {
+    let r = camera.angular_resolution();
+    prop_assert!(
+        r.is_finite() && r > 0.0,
+        "angular_resolution() = {r}, expected finite and positive"
+    );
+    Ok(())
+}
+
+/// Consequence of the contract statements `round_trip` and `bearings_are_unit` for directions the
+/// camera sees: when `project(direction)` is `Some(p)` with `p` inside the image, `bearing(p)`
+/// succeeds and points along `direction` within `1e-6 px × angular_resolution()` radians.
+/// `direction` may have any non-zero length; directions projecting outside the image (or not at
+/// all) pass without checks.
+pub fn project_then_bearing_is_same_direction(
+    camera: &dyn CameraModel,
+    direction: Vector3<f64>,
+) -> Result<(), TestCaseError> {
+    prop_assume!(direction.iter().all(|c| c.is_finite()) && direction.amax() > 0.0);
+    let Some(p) = camera.project(&direction) else {
+        return Ok(());
+    };
+    prop_assert!(
+        p.x.is_finite() && p.y.is_finite(),
+        "project({direction:?}) = {p:?} is not finite"
+    );
+    if !camera.contains(p) {
+        return Ok(());
+    }
+    let b = camera.bearing(p);
+    prop_assert!(
+        b.is_ok(),
+        "bearing(project({direction:?}) = {p:?}) failed: {:?}",
+        b.err()
+    );
+    let Ok(b) = b else { return Ok(()) };
+    let tol = ROUND_TRIP_TOLERANCE_PX * camera.angular_resolution();
+    let a = angle(&b, &direction);
+    prop_assert!(
+        a <= tol,
+        "bearing(project({direction:?}) = {p:?}) = {b:?} is {a:e} rad off (tolerance {tol:e})"
+    );
+    Ok(())
+}
+
+/// Contract statement `behind_is_none`: a model with a limited field of view returns `None` for
+/// directions it cannot see. `direction` must be such a direction (for a pinhole: `z ≤ 0`); the
+/// caller knows the field of view, see [`blind_direction`].
+pub fn behind_is_none(
+    camera: &dyn CameraModel,
+    direction: Vector3<f64>,
+) -> Result<(), TestCaseError> {
+    let q = camera.project(&direction);
+    prop_assert!(
+        q.is_none(),
+        "project({direction:?}) = {q:?} for a direction the camera cannot see"
+    );
+    Ok(())
+}
+
+/// A fraction in `[0, 1]` for [`pixel_at`], with the ends and the middle drawn more often.
+pub fn fraction() -> BoxedStrategy<f64> {
+    prop_oneof![
+        8 => 0.0..=1.0f64,
+        1 => prop::sample::select(vec![0.0, 0.5, 1.0]),
+    ]
+    .boxed()
+}
+
+/// A pixel with at least one NaN or infinite coordinate.
+pub fn non_finite_pixel() -> BoxedStrategy<Point2<f64>> {
+    let bad = prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]);
+    let any = prop_oneof![bad.clone(), -1e4..1e4f64];
+    prop_oneof![
+        (bad.clone(), any.clone()).prop_map(|(x, y)| Point2::new(x, y)),
+        (any, bad).prop_map(|(x, y)| Point2::new(x, y)),
+    ]
+    .boxed()
+}
+
+/// A zero vector (with any signs of zero) or a vector with at least one NaN or infinite component.
+pub fn zero_or_non_finite_direction() -> BoxedStrategy<Vector3<f64>> {
+    let zero = prop::sample::select(vec![0.0, -0.0]);
+    let bad = prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]);
+    let any = prop_oneof![bad.clone(), -10.0..10.0f64];
+    prop_oneof![
+        [zero.clone(), zero.clone(), zero].prop_map(Vector3::from),
+        (bad, any.clone(), any.clone(), 0..3usize).prop_map(|(b, a1, a2, i)| {
+            let mut v = Vector3::new(a1, a2, a1);
+            v[i] = b;
+            v
+        }),
+    ]
+    .boxed()
+}
+
+/// A non-zero finite direction of any length (scaled by 10^k, k ∈ [−200, 200]): mostly random,
+/// sometimes along an axis or a diagonal.
+pub fn direction() -> BoxedStrategy<Vector3<f64>> {
+    let special = prop::sample::select(vec![
+        Vector3::x(),
+        -Vector3::x(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::z(),
+        Vector3::new(1.0, 0.0, 1.0),
+        Vector3::new(-1.0, 1.0, 1.0),
+        Vector3::new(1.0, -1.0, -1.0),
+    ]);
+    let random = [-1.0..=1.0f64, -1.0..=1.0f64, -1.0..=1.0f64]
+        .prop_map(Vector3::from)
+        .prop_filter("non-zero direction", |v| v.amax() > 1e-3);
+    let base = prop_oneof![6 => random, 1 => special];
+    (base, prop_oneof![3 => Just(0i32), 1 => -200..=200i32])
+        .prop_map(|(v, k)| v * 10f64.powi(k))
+        .boxed()
+}
+
+/// Directions from [`direction`] for which `blind` is true (the camera cannot see them).
+pub fn blind_direction(blind: fn(&Vector3<f64>) -> bool) -> BoxedStrategy<Vector3<f64>> {
+    direction()
+        .prop_filter("a direction the camera cannot see", blind)
+        .boxed()
+}
+
+/// Expands to `mod $name { … }` with one `#[test]` per [`CameraModel`] contract statement, run on
+/// the camera built by the given expression (built once, lazily).
+///
+/// - `camera_conformance!(name, expr)`: `round_trip`, `bearings_are_unit`, `non_finite_is_error`,
+///   `zero_bearing_projects_to_none`, `angular_resolution_positive`,
+///   `project_then_bearing_is_same_direction`.
+/// - `camera_conformance!(name, expr, blind = |d| d.z <= 0.0)`: also `behind_is_none` on random
+///   directions for which the predicate (a non-capturing closure on `&Vector3<f64>`) is true.
+///
+/// The expression is evaluated inside the generated module with `use super::*;`, so it may use the
+/// names imported where the macro is called. It must have a `'static` type implementing
+/// [`CameraModel`]. Users need only depend on `topomap-conformance`; the case count is
+/// [`config`] (64 unless `PROPTEST_CASES` is set).
+#[macro_export]
+macro_rules! camera_conformance {
+    (@impl $name:ident, $camera:expr, [$($blind:expr)?]) => {
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+
+            // The camera expression is test code: it may unwrap its constructor's result.
+            #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+            fn camera() -> &'static dyn $crate::camera::__private::CameraModel {
+                static CAMERA: ::std::sync::LazyLock<
+                    ::std::boxed::Box<dyn $crate::camera::__private::CameraModel>,
+                > = ::std::sync::LazyLock::new(|| {
+                    let camera: ::std::boxed::Box<dyn $crate::camera::__private::CameraModel> =
+                        ::std::boxed::Box::new($camera);
+                    camera
+                });
+                &**CAMERA
+            }
+
+            #[test]
+            fn angular_resolution_positive(
+            ) -> ::core::result::Result<(), $crate::proptest::test_runner::TestCaseError> {
+                $crate::camera::angular_resolution_positive(camera())
+            }
+
+            $crate::proptest::proptest! {
+                #![proptest_config($crate::camera::config())]
+
+                #[test]
+                fn round_trip(u in $crate::camera::fraction(), v in $crate::camera::fraction()) {
+                    $crate::camera::round_trip(camera(), u, v)?;
+                }
+
+                #[test]
+                fn bearings_are_unit(
+                    u in $crate::camera::fraction(),
+                    v in $crate::camera::fraction(),
+                ) {
+                    $crate::camera::bearings_are_unit(camera(), u, v)?;
+                }
+
+                #[test]
+                fn non_finite_is_error(pixel in $crate::camera::non_finite_pixel()) {
+                    $crate::camera::non_finite_is_error(camera(), pixel)?;
+                }
+
+                #[test]
+                fn zero_bearing_projects_to_none(
+                    direction in $crate::camera::zero_or_non_finite_direction(),
+                ) {
+                    $crate::camera::zero_bearing_projects_to_none(camera(), direction)?;
+                }
+
+                #[test]
+                fn project_then_bearing_is_same_direction(
+                    direction in $crate::camera::direction(),
+                ) {
+                    $crate::camera::project_then_bearing_is_same_direction(camera(), direction)?;
+                }
+
+                $(
+                    #[test]
+                    fn behind_is_none(direction in $crate::camera::blind_direction($blind)) {
+                        $crate::camera::behind_is_none(camera(), direction)?;
+                    }
+                )?
+            }
+        }
+    };
+    ($name:ident, $camera:expr, blind = $blind:expr $(,)?) => {
+        $crate::camera_conformance!(@impl $name, $camera, [$blind]);
+    };
+    ($name:ident, $camera:expr $(,)?) => {
+        $crate::camera_conformance!(@impl $name, $camera, []);
+    };
+}

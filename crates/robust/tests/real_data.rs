@@ -1,0 +1,846 @@
+//! Verifiers on real image data from `../shared/data` (next to the workspace root).
+//!
+//! Every test skips (prints a line and passes) when the data folder is absent, and must pass when it
+//! is present. The data is read in place, never copied into the project. Loaders return
+//! `Result<_, String>` with messages naming the file and line, so a bad file fails a test with a
+//! readable message instead of a panic inside the parser.
+//!
+//! Facts about the data that the tests rely on (checked by the tests where possible):
+//! - `magsac_homogr/X_model.txt` maps **B → A** (`p_A ∝ M p_B`), not A → B as the data README says:
+//!   its inverse reproduces the GT correspondences `X_vpts.txt` to < 0.001 px, the matrix itself is
+//!   off by 150–5500 px. The test picks the direction that fits the GT points and asserts that fit.
+//! - The label column of `X_pts.txt` is not an inlier label: the rows labelled `1` are the GT
+//!   correspondences of `X_vpts.txt` appended to the tentative matches (MAGSAC's `makeInput.m`);
+//!   the tentative SIFT matches are the rows labelled `0`. The tests run the verifiers on the
+//!   label-0 rows only, so the GT points stay held out; inlier labels for the tentative matches are
+//!   derived from the GT homography instead.
+//! - In `magsac_kusvod2_fundamental`, several pairs share one tentative-match file (an indexing slip
+//!   of the export): Brussels = booksh, Dresden = box, Kyoto = temple2, Leuven1 = castle,
+//!   Leuven2 = corr, dino1 = graff, dino2 = head, kampa = temple1. At most one pair of each group
+//!   can own those matches; the other pair's tentative matches come from a different scene.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, Point2, Vector2, Vector3};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use topomap_geometry::camera::{Pinhole, PinholeParams};
+use topomap_geometry::residual::{apply_homography, sampson_pixel_sq, transfer_sq};
+use topomap_traits::{Correspondences, Outcome, Verification, Verifier};
+
+// ---------------------------------------------------------------------------------------------
+// Locating the data
+// ---------------------------------------------------------------------------------------------
+
+/// `../shared/data` relative to the workspace root, or `None` (after printing a skip line).
+fn data_dir(test: &str) -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!("skipping {test}: ../shared/data not found");
+        None
+    }
+}
+
+/// The sub-folder `name` of the data, or `None` (after printing a skip line).
+fn data_subdir(test: &str, name: &str) -> Option<PathBuf> {
+    let dir = data_dir(test)?.join(name);
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!("skipping {test}: ../shared/data/{name} not found");
+        None
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Loaders (never panic; errors name the file and line)
+// ---------------------------------------------------------------------------------------------
+
+/// One tentative match of a MAGSAC `X_pts.txt` file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LabelledMatch {
+    a: Point2<f64>,
+    b: Point2<f64>,
+    label: u8,
+}
+
+/// A GT correspondence (`X_vpts.txt`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PointPair {
+    a: Point2<f64>,
+    b: Point2<f64>,
+}
+
+fn read_text(path: &Path) -> Result<String, String> {
+    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn parse_f64(path: &Path, line: usize, token: &str) -> Result<f64, String> {
+    let v: f64 = token
+        .parse()
+        .map_err(|e| format!("{}:{line}: bad number {token:?}: {e}", path.display()))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{}:{line}: non-finite number {token:?}",
+            path.display()
+        ))
+    }
+}
+
+/// Numeric rows of a whitespace-separated text file with exactly `columns` numbers per row;
+/// blank lines and `#` comments are skipped. Returns `(line number, row)` pairs (1-based lines).
+fn parse_rows(path: &Path, columns: usize) -> Result<Vec<(usize, Vec<f64>)>, String> {
+    let text = read_text(path)?;
+    let mut rows = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let content = raw.split('#').next().unwrap_or("").trim();
+        if content.is_empty() {
+            continue;
+        }
+        let row = content
+            .split_whitespace()
+            .map(|t| parse_f64(path, line, t))
+            .collect::<Result<Vec<f64>, String>>()?;
+        if row.len() != columns {
+            return Err(format!(
+                "{}:{line}: expected {columns} numbers, found {}",
+                path.display(),
+                row.len()
+            ));
+        }
+        rows.push((line, row));
+    }
+    Ok(rows)
+}
+
+/// A homogeneous pixel `(x, y, w)` as a point; errors when `w` is zero.
+fn dehomogenize(path: &Path, line: usize, x: f64, y: f64, w: f64) -> Result<Point2<f64>, String> {
+    if w == 0.0 {
+        return Err(format!(
+            "{}:{line}: homogeneous weight is zero",
+            path.display()
+        ));
+    }
+    Ok(Point2::new(x / w, y / w))
+}
+
+/// A 3×3 matrix written as 9 whitespace-separated numbers (row-major, any line breaks).
+fn load_matrix3(path: &Path) -> Result<Matrix3<f64>, String> {
+    let text = read_text(path)?;
+    let mut values = Vec::with_capacity(9);
+    for (i, raw) in text.lines().enumerate() {
+        for token in raw.split_whitespace() {
+            values.push(parse_f64(path, i + 1, token)?);
+        }
+    }
+    if values.len() != 9 {
+        return Err(format!(
+            "{}: expected 9 numbers (3×3 matrix), found {}",
+            path.display(),
+            values.len()
+        ));
+    }
+    Ok(Matrix3::from_row_slice(&values))
+}
+
+/// A MAGSAC `X_pts.txt`: rows `xA yA wA xB yB wB label`.
+fn load_labelled_matches(path: &Path) -> Result<Vec<LabelledMatch>, String> {
+    parse_rows(path, 7)?
+        .into_iter()
+        .map(|(line, r)| {
+            let label = match r[6] {
+                l if l == 0.0 => 0,
+                l if l == 1.0 => 1,
+                l => {
+                    return Err(format!(
+                        "{}:{line}: label must be 0 or 1, found {l}",
+                        path.display()
+                    ));
+                }
+            };
+            Ok(LabelledMatch {
+                a: dehomogenize(path, line, r[0], r[1], r[2])?,
+                b: dehomogenize(path, line, r[3], r[4], r[5])?,
+                label,
+            })
+        })
+        .collect()
+}
+
+/// A MAGSAC `X_vpts.txt`: rows `xA yA wA xB yB wB`.
+fn load_point_pairs(path: &Path) -> Result<Vec<PointPair>, String> {
+    parse_rows(path, 6)?
+        .into_iter()
+        .map(|(line, r)| {
+            Ok(PointPair {
+                a: dehomogenize(path, line, r[0], r[1], r[2])?,
+                b: dehomogenize(path, line, r[3], r[4], r[5])?,
+            })
+        })
+        .collect()
+}
+
+/// `fountain_pts.txt`: a first line with the count, then rows `xA yA xB yB`.
+fn load_counted_pairs(path: &Path) -> Result<Vec<PointPair>, String> {
+    let text = read_text(path)?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let Some((i0, first)) = lines.next() else {
+        return Err(format!("{}: empty file", path.display()));
+    };
+    let count: usize = first.trim().parse().map_err(|e| {
+        format!(
+            "{}:{}: bad count {:?}: {e}",
+            path.display(),
+            i0 + 1,
+            first.trim()
+        )
+    })?;
+    let mut pairs = Vec::with_capacity(count.min(1 << 20));
+    for (i, raw) in lines {
+        let line = i + 1;
+        let row = raw
+            .split_whitespace()
+            .map(|t| parse_f64(path, line, t))
+            .collect::<Result<Vec<f64>, String>>()?;
+        let [xa, ya, xb, yb] = row[..] else {
+            return Err(format!(
+                "{}:{line}: expected 4 numbers, found {}",
+                path.display(),
+                row.len()
+            ));
+        };
+        pairs.push(PointPair {
+            a: Point2::new(xa, ya),
+            b: Point2::new(xb, yb),
+        });
+    }
+    if pairs.len() != count {
+        return Err(format!(
+            "{}: header says {count} matches, found {}",
+            path.display(),
+            pairs.len()
+        ));
+    }
+    Ok(pairs)
+}
+
+/// The text between `<tag>` and `</tag>`, and the line where it starts.
+fn xml_element<'t>(path: &Path, text: &'t str, tag: &str) -> Result<(&'t str, usize), String> {
+    let open = format!("<{tag}>");
+    let close = format!("</{tag}>");
+    let start = text
+        .find(&open)
+        .ok_or_else(|| format!("{}: no <{tag}> element", path.display()))?
+        + open.len();
+    let len = text[start..]
+        .find(&close)
+        .ok_or_else(|| format!("{}: <{tag}> is not closed", path.display()))?;
+    let line = text[..start].matches('\n').count() + 1;
+    Ok((&text[start..start + len], line))
+}
+
+/// A 3×3 `opencv-matrix` from an OpenCV FileStorage XML file (the 9 numbers of `<data>`).
+fn load_opencv_matrix3(path: &Path) -> Result<Matrix3<f64>, String> {
+    let text = read_text(path)?;
+    for (tag, want) in [("rows", "3"), ("cols", "3")] {
+        let (v, line) = xml_element(path, &text, tag)?;
+        if v.trim() != want {
+            return Err(format!(
+                "{}:{line}: <{tag}> is {:?}, expected {want}",
+                path.display(),
+                v.trim()
+            ));
+        }
+    }
+    let (data, first_line) = xml_element(path, &text, "data")?;
+    let mut values = Vec::with_capacity(9);
+    for (i, raw) in data.lines().enumerate() {
+        for token in raw.split_whitespace() {
+            values.push(parse_f64(path, first_line + i, token)?);
+        }
+    }
+    if values.len() != 9 {
+        return Err(format!(
+            "{}:{first_line}: <data> holds {} numbers, expected 9",
+            path.display(),
+            values.len()
+        ));
+    }
+    Ok(Matrix3::from_row_slice(&values))
+}
+
+/// Width and height from a PNG header (signature, then the IHDR chunk: bytes 16..24 big-endian).
+fn png_size(path: &Path) -> Result<(u32, u32), String> {
+    use std::io::Read;
+    let mut head = [0u8; 24];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .map_err(|e| format!("{}: cannot read the 24-byte PNG header: {e}", path.display()))?;
+    if head[..8] != [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A] || &head[12..16] != b"IHDR" {
+        return Err(format!(
+            "{}: not a PNG file (bad signature or no IHDR)",
+            path.display()
+        ));
+    }
+    let w = u32::from_be_bytes([head[16], head[17], head[18], head[19]]);
+    let h = u32::from_be_bytes([head[20], head[21], head[22], head[23]]);
+    if w == 0 || h == 0 {
+        return Err(format!("{}: PNG size {w}×{h}", path.display()));
+    }
+    Ok((w, h))
+}
+
+/// Width and height from a binary PGM (`P5`) header; `#` comments allowed.
+fn pgm_size(path: &Path) -> Result<(u32, u32), String> {
+    use std::io::Read;
+    let mut head = Vec::with_capacity(512);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(512).read_to_end(&mut head))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = String::from_utf8_lossy(&head);
+    let mut tokens = text
+        .lines()
+        .map(|l| l.split('#').next().unwrap_or(""))
+        .flat_map(str::split_whitespace);
+    if tokens.next() != Some("P5") {
+        return Err(format!("{}: not a binary PGM (no P5 magic)", path.display()));
+    }
+    let mut dim = || -> Result<u32, String> {
+        let t = tokens
+            .next()
+            .ok_or_else(|| format!("{}: PGM header ends early", path.display()))?;
+        t.parse::<u32>()
+            .ok()
+            .filter(|&v| v > 0)
+            .ok_or_else(|| format!("{}: bad PGM dimension {t:?}", path.display()))
+    };
+    let w = dim()?;
+    let h = dim()?;
+    Ok((w, h))
+}
+
+/// Pair names `X` of a folder holding `X_pts.txt` files, sorted.
+fn pair_names(dir: &Path) -> Result<Vec<String>, String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_suffix("_pts.txt"))
+                .map(str::to_owned)
+        })
+        .collect();
+    names.sort();
+    Ok(names)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+// ---------------------------------------------------------------------------------------------
+
+fn ok<T>(r: Result<T, String>) -> T {
+    match r {
+        Ok(v) => v,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s: Vec<f64> = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    match s.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => s[n / 2],
+        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
+/// Symmetric transfer distance, pixels: `sqrt((d(b, Ha)² + d(a, H⁻¹b)²) / 2)`.
+fn transfer(h: &Matrix3<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
+    transfer_sq(h, a, b).sqrt()
+}
+
+fn mean_transfer(h: &Matrix3<f64>, pairs: &[PointPair]) -> f64 {
+    mean(&pairs.iter().map(|p| transfer(h, &p.a, &p.b)).collect::<Vec<_>>())
+}
+
+fn shifted(pairs: &[PointPair], s: f64) -> Vec<PointPair> {
+    let d = Vector2::new(s, s);
+    pairs
+        .iter()
+        .map(|p| PointPair {
+            a: p.a + d,
+            b: p.b + d,
+        })
+        .collect()
+}
+
+fn model_matrix(v: &Verification, what: &str) -> Matrix3<f64> {
+    match &v.model {
+        Some(m) => m.matrix,
+        None => panic!("{what}: no model (outcome {:?})", v.outcome),
+    }
+}
+
+fn verify(verifier: &dyn Verifier, data: &Correspondences, seed: u64, what: &str) -> Verification {
+    match verifier.verify(data, seed) {
+        Ok(v) => v,
+        Err(e) => panic!("{what}: verifier {} failed: {e}", verifier.name()),
+    }
+}
+
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+const SEED: u64 = 20_240_601;
+
+// ---------------------------------------------------------------------------------------------
+// 1. magsac_homogr: homography verifier against GT correspondences
+// ---------------------------------------------------------------------------------------------
+
+/// One row of the homogr table.
+struct HomogrRow {
+    name: String,
+    n: usize,
+    inliers: usize,
+    /// Mean symmetric transfer error of the GT points under the estimate, px.
+    err: f64,
+    /// Same with the GT points shifted by −1 px (as if they were 1-based), px.
+    err_shifted: f64,
+    /// Same under the identity, px.
+    identity: f64,
+    /// DLT on the tentative matches within 3 px of the GT homography: the error floor the
+    /// tentative matches' own noise allows, px.
+    oracle: f64,
+    /// Verifier inliers within 8 px of the GT homography / verifier inliers.
+    precision: f64,
+    /// Tentative matches within 3 px of the GT homography that the verifier keeps / those matches.
+    recall: f64,
+    outcome: Outcome,
+}
+
+#[test]
+fn homography_matches_ground_truth_on_magsac_homogr() {
+    let test = "homography_matches_ground_truth_on_magsac_homogr";
+    let Some(dir) = data_subdir(test, "magsac_homogr") else {
+        return;
+    };
+    let names = ok(pair_names(&dir));
+    assert_eq!(names.len(), 16, "expected the 16 pairs of the homogr set");
+    let verifier = ok(topomap_robust::verifier_by_name("homography").map_err(|e| e.to_string()));
+    let mut rows = Vec::new();
+    let (mut pooled_tp, mut pooled_inl, mut pooled_rec_tp, mut pooled_rec_n) = (0, 0, 0, 0);
+    for name in &names {
+        let all = ok(load_labelled_matches(&dir.join(format!("{name}_pts.txt"))));
+        let vpts = ok(load_point_pairs(&dir.join(format!("{name}_vpts.txt"))));
+        let model = ok(load_matrix3(&dir.join(format!("{name}_model.txt"))));
+        let tentative: Vec<LabelledMatch> = all.iter().copied().filter(|m| m.label == 0).collect();
+        let appended: Vec<LabelledMatch> = all.iter().copied().filter(|m| m.label == 1).collect();
+        // What the label means: the label-1 rows are the GT points, appended (full precision here,
+        // 6 decimals in the vpts file).
+        assert_eq!(appended.len(), vpts.len(), "{name}: label-1 rows vs GT points");
+        for (m, v) in appended.iter().zip(&vpts) {
+            assert!(
+                (m.a - v.a).norm() < 1e-5 && (m.b - v.b).norm() < 1e-5,
+                "{name}: label-1 row {m:?} is not the GT point {v:?}"
+            );
+        }
+        // Direction of the GT model: the inverse of X_model.txt fits the GT points (< 0.001 px on
+        // every pair; the matrix itself is off by 150–5500 px), so X_model.txt maps B → A.
+        let Some(model_inv) = model.try_inverse() else {
+            panic!("{name}: singular GT model");
+        };
+        let fit = mean_transfer(&model_inv, &vpts);
+        assert!(
+            fit < 0.01 && mean_transfer(&model, &vpts) > 0.5,
+            "{name}: expected X_model.txt to map B → A (inverse fits the GT points to {fit} px)"
+        );
+        let h_gt = model_inv;
+
+        let pa: Vec<Point2<f64>> = tentative.iter().map(|m| m.a).collect();
+        let pb: Vec<Point2<f64>> = tentative.iter().map(|m| m.b).collect();
+        let data = ok(Correspondences::from_pixels(pa, pb).map_err(|e| e.to_string()));
+        let found = verify(verifier.as_ref(), &data, SEED, name);
+        assert_eq!(found.inliers.len(), tentative.len(), "{name}: inlier mask length");
+        let h = model_matrix(&found, name);
+
+        let gt_err: Vec<f64> = tentative.iter().map(|m| transfer(&h_gt, &m.a, &m.b)).collect();
+        let n_inl = found.n_inliers();
+        let tp = (0..tentative.len())
+            .filter(|&i| found.inliers[i] && gt_err[i] <= 8.0)
+            .count();
+        let close: Vec<usize> = (0..tentative.len()).filter(|&i| gt_err[i] <= 3.0).collect();
+        let rec_tp = close.iter().filter(|&&i| found.inliers[i]).count();
+        pooled_tp += tp;
+        pooled_inl += n_inl;
+        pooled_rec_tp += rec_tp;
+        pooled_rec_n += close.len();
+        let (oa, ob): (Vec<_>, Vec<_>) = close.iter().map(|&i| (tentative[i].a, tentative[i].b)).unzip();
+        let oracle = topomap_geometry::homography::homography_dlt(&oa, &ob, None)
+            .map_or(f64::NAN, |h| mean_transfer(&h, &vpts));
+        rows.push(HomogrRow {
+            name: name.clone(),
+            n: tentative.len(),
+            inliers: n_inl,
+            err: mean_transfer(&h, &vpts),
+            err_shifted: mean_transfer(&h, &shifted(&vpts, -1.0)),
+            identity: mean_transfer(&Matrix3::identity(), &vpts),
+            oracle,
+            precision: tp as f64 / n_inl.max(1) as f64,
+            recall: rec_tp as f64 / close.len().max(1) as f64,
+            outcome: found.outcome,
+        });
+    }
+
+    println!(
+        "{:<14} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6}  outcome",
+        "pair", "n", "inl", "GT err", "GT-1 err", "identity", "oracle", "prec", "recall"
+    );
+    for r in &rows {
+        println!(
+            "{:<14} {:>4} {:>4} {:>8.3} {:>8.3} {:>8.1} {:>8.3} {:>6.3} {:>6.3}  {:?}",
+            r.name, r.n, r.inliers, r.err, r.err_shifted, r.identity, r.oracle, r.precision, r.recall, r.outcome
+        );
+    }
+    let errs: Vec<f64> = rows.iter().map(|r| r.err).collect();
+    let pooled_precision = pooled_tp as f64 / pooled_inl.max(1) as f64;
+    let pooled_recall = pooled_rec_tp as f64 / pooled_rec_n.max(1) as f64;
+    let shift_worse = rows.iter().filter(|r| r.err_shifted > r.err).count();
+    let shift_better = rows.iter().filter(|r| r.err_shifted < r.err).count();
+    println!(
+        "median GT error over pairs {:.3} px; pooled precision {pooled_precision:.4}, recall {pooled_recall:.4}; \
+         shifting the GT points by −1 px is worse on {shift_worse} pairs, better on {shift_better}",
+        median(&errs)
+    );
+
+    // Bounds. Measured with SEED and, to keep them independent of the sampling details, with seeds
+    // 1..=30: the error floor (oracle) is 0.5–3.6 px because the tentative matches themselves
+    // scatter by 1–2 px around the GT homography and the GT points lie partly outside the matched
+    // region; the 6 px threshold lets the estimate wander further on pairs with few inliers
+    // (BruggeSquare 2.5–9.4 px, ExtremeZoom 4.2–427 px over the 30 seeds).
+    const PAIR_BOUND_PX: f64 = 5.0; // ≥ 14 of 16 pairs within it on every one of the 30 seeds (15 at SEED)
+    const MIN_PAIRS_WITHIN: usize = 14;
+    const MEDIAN_BOUND_PX: f64 = 2.5; // median over pairs: 1.84 at SEED, ≤ 2.02 over the 30 seeds
+    let failures: Vec<String> = rows
+        .iter()
+        .filter(|r| r.outcome != Outcome::Verified)
+        .map(|r| format!("{}: outcome {:?}", r.name, r.outcome))
+        .collect();
+    assert!(failures.is_empty(), "{failures:#?}");
+    let within = rows.iter().filter(|r| r.err <= PAIR_BOUND_PX).count();
+    assert!(
+        within >= MIN_PAIRS_WITHIN,
+        "only {within} of {} pairs have a mean GT error ≤ {PAIR_BOUND_PX} px",
+        rows.len()
+    );
+    assert!(median(&errs) <= MEDIAN_BOUND_PX, "median GT error {} px", median(&errs));
+    // The bound is meaningful: the identity fails it on every pair but `city`, whose true motion is
+    // itself nearly the identity (0.5 px); the identity's smallest error elsewhere is 58 px.
+    for r in rows.iter().filter(|r| r.name != "city") {
+        assert!(r.identity > 4.0 * PAIR_BOUND_PX, "{}: identity error only {} px", r.name, r.identity);
+    }
+    // Inlier mask against inlier labels derived from the GT homography (the file's labels are not
+    // inlier labels). Precision: at SEED every pair ≥ 0.917; over 30 seeds at most one pair per seed
+    // below 0.9 and the pooled precision ≥ 0.985. Recall of the matches within 3 px of the GT: at
+    // most 3 pairs per seed below 0.9.
+    let low_precision: Vec<&str> = rows.iter().filter(|r| r.precision < 0.9).map(|r| r.name.as_str()).collect();
+    assert!(low_precision.len() <= 1, "precision < 0.9 on {low_precision:?}");
+    assert!(pooled_precision >= 0.97, "pooled precision {pooled_precision}");
+    let low_recall: Vec<&str> = rows.iter().filter(|r| r.recall < 0.9).map(|r| r.name.as_str()).collect();
+    assert!(low_recall.len() <= 3, "recall < 0.9 on {low_recall:?}");
+    assert!(pooled_recall >= 0.95, "pooled recall {pooled_recall}");
+    // Pixel convention: the GT points as given fit the estimates better than shifted by −1 px on
+    // most pairs (11 vs 3 at SEED), i.e. they use the tentative matches' convention.
+    assert!(shift_worse > shift_better, "GT points look 1-based ({shift_better} pairs better shifted)");
+}
+
+// ---------------------------------------------------------------------------------------------
+// 2. graf and boat: GT homographies with synthetic correspondences
+// ---------------------------------------------------------------------------------------------
+
+/// Correspondences from `h_gt`: a grid over A (points mapping inside B), 0.5 px Gaussian noise
+/// on both sides, and as many outliers (uniform over each image) as grid points. Returns the data,
+/// the noise-free grid pairs and the inlier mask.
+fn synthetic_homography_data(
+    h_gt: &Matrix3<f64>,
+    size_a: (u32, u32),
+    size_b: (u32, u32),
+    seed: u64,
+) -> (Correspondences, Vec<PointPair>, Vec<bool>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (wa, ha) = (f64::from(size_a.0), f64::from(size_a.1));
+    let (wb, hb) = (f64::from(size_b.0), f64::from(size_b.1));
+    let inside_b = |p: &Point2<f64>| p.x >= 0.0 && p.y >= 0.0 && p.x <= wb - 1.0 && p.y <= hb - 1.0;
+    let mut clean = Vec::new();
+    const STEPS: usize = 20;
+    for i in 0..STEPS {
+        for j in 0..STEPS {
+            let a = Point2::new(
+                (wa - 1.0) * (i as f64 + 0.5) / STEPS as f64,
+                (ha - 1.0) * (j as f64 + 0.5) / STEPS as f64,
+            );
+            if let Some(b) = apply_homography(h_gt, &a).filter(inside_b) {
+                clean.push(PointPair { a, b });
+            }
+        }
+    }
+    let mut items: Vec<(Point2<f64>, Point2<f64>, bool)> = clean
+        .iter()
+        .map(|p| {
+            let na = Vector2::new(0.5 * gauss(&mut rng), 0.5 * gauss(&mut rng));
+            let nb = Vector2::new(0.5 * gauss(&mut rng), 0.5 * gauss(&mut rng));
+            (p.a + na, p.b + nb, true)
+        })
+        .collect();
+    for _ in 0..clean.len() {
+        let a = Point2::new(rng.random_range(0.0..wa - 1.0), rng.random_range(0.0..ha - 1.0));
+        let b = Point2::new(rng.random_range(0.0..wb - 1.0), rng.random_range(0.0..hb - 1.0));
+        items.push((a, b, false));
+    }
+    items.shuffle(&mut rng);
+    let truth = items.iter().map(|x| x.2).collect();
+    let (pa, pb): (Vec<_>, Vec<_>) = items.iter().map(|x| (x.0, x.1)).unzip();
+    let data = ok(Correspondences::from_pixels(pa, pb).map_err(|e| e.to_string()));
+    (data, clean, truth)
+}
+
+/// Runs the homography verifier on synthetic data from `h_gt`; returns (mean clean-grid error,
+/// precision, recall, grid points, identity's mean clean-grid error) after asserting the outcome.
+fn check_synthetic_homography(
+    name: &str,
+    h_gt: &Matrix3<f64>,
+    size_a: (u32, u32),
+    size_b: (u32, u32),
+    seed: u64,
+) -> (f64, f64, f64, usize, f64) {
+    let (data, clean, truth) = synthetic_homography_data(h_gt, size_a, size_b, seed);
+    let verifier = topomap_robust::homography();
+    let found = verify(&verifier, &data, seed, name);
+    assert_eq!(found.outcome, Outcome::Verified, "{name}");
+    let h = model_matrix(&found, name);
+    let err = mean_transfer(&h, &clean);
+    let tp = found.inliers.iter().zip(&truth).filter(|(f, t)| **f && **t).count();
+    let precision = tp as f64 / found.n_inliers().max(1) as f64;
+    let recall = tp as f64 / truth.iter().filter(|t| **t).count().max(1) as f64;
+    let identity = mean_transfer(&Matrix3::identity(), &clean);
+    (err, precision, recall, clean.len(), identity)
+}
+
+#[test]
+fn homography_graf1_to_graf3() {
+    let test = "homography_graf1_to_graf3";
+    let Some(root) = data_dir(test) else {
+        return;
+    };
+    let mut cases: Vec<(String, Matrix3<f64>, (u32, u32), (u32, u32))> = Vec::new();
+    let graf = root.join("opencv_samples_pairs");
+    if graf.is_dir() {
+        let h = ok(load_opencv_matrix3(&graf.join("H1to3p.xml")));
+        let sa = ok(png_size(&graf.join("graf1.png")));
+        let sb = ok(png_size(&graf.join("graf3.png")));
+        cases.push(("graf1→graf3".into(), h, sa, sb));
+    } else {
+        println!("skipping graf in {test}: ../shared/data/opencv_samples_pairs not found");
+    }
+    let boat = root.join("oxford_affine_boat");
+    if boat.is_dir() {
+        let sa = ok(pgm_size(&boat.join("img1.pgm")));
+        assert_eq!(sa, (850, 680), "boat img1 size");
+        for k in 2..=4 {
+            let h = ok(load_matrix3(&boat.join(format!("H1to{k}p"))));
+            let sb = ok(pgm_size(&boat.join(format!("img{k}.pgm"))));
+            cases.push((format!("boat1→boat{k}"), h, sa, sb));
+        }
+    } else {
+        println!("skipping boat in {test}: ../shared/data/oxford_affine_boat not found");
+    }
+    // Bound: mean symmetric transfer error on the noise-free grid ≤ 0.5 px, tighter than the 1 px
+    // asked for: with 0.5 px noise on ~390 inliers the measured error is 0.08–0.10 px. The
+    // identity is off by 77–307 px (asserted > 10 px, so the bound is meaningful).
+    println!("{:<12} {:>9} {:>9} {:>5} {:>8} {:>7} {:>7} {:>9}", "case", "A size", "B size", "grid", "err px", "prec", "recall", "identity");
+    for (i, (name, h_gt, sa, sb)) in cases.iter().enumerate() {
+        let (err, precision, recall, n, identity) =
+            check_synthetic_homography(name, h_gt, *sa, *sb, SEED + i as u64);
+        println!(
+            "{:<12} {:>9} {:>9} {:>5} {:>8.3} {:>7.3} {:>7.3} {:>9.1}",
+            name,
+            format!("{}×{}", sa.0, sa.1),
+            format!("{}×{}", sb.0, sb.1),
+            n,
+            err,
+            precision,
+            recall,
+            identity
+        );
+        assert!(n >= 100, "{name}: only {n} grid points map inside B");
+        assert!(err <= 0.5, "{name}: mean transfer error {err} px");
+        assert!(identity > 10.0, "{name}: the identity is within {identity} px: bound meaningless");
+        // 0.5 px noise against a 6 px threshold: every inlier kept; a uniform outlier falls in the
+        // 6 px band with probability ~1e-4.
+        assert!(precision >= 0.98 && recall >= 0.98, "{name}: precision {precision}, recall {recall}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. kusvod2: eight-point fundamental matrix against GT correspondences
+// ---------------------------------------------------------------------------------------------
+
+/// One row of the kusvod2 table.
+struct KusvodRow {
+    name: String,
+    n: usize,
+    inliers: usize,
+    gt_points: usize,
+    /// Median Sampson distance of the GT points under the estimated F, px.
+    median: f64,
+    /// Same with the GT points shifted by −1 px.
+    median_shifted: f64,
+    /// Names of the other pairs with the identical tentative-match file.
+    shares_with: Vec<String>,
+    outcome: Outcome,
+}
+
+#[test]
+fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
+    let test = "fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error";
+    let Some(dir) = data_subdir(test, "magsac_kusvod2_fundamental") else {
+        return;
+    };
+    let verifier = ok(topomap_robust::verifier_by_name("eight-point").map_err(|e| e.to_string()));
+    // Pairs with GT points (`stairs` has tentative matches only) and their tentative matches.
+    let mut pairs: Vec<(String, Vec<LabelledMatch>, Vec<PointPair>)> = Vec::new();
+    for name in ok(pair_names(&dir)) {
+        let vpath = dir.join(format!("{name}_vpts.txt"));
+        if !vpath.exists() {
+            println!("{name}: no GT points, not evaluated");
+            continue;
+        }
+        let all = ok(load_labelled_matches(&dir.join(format!("{name}_pts.txt"))));
+        let vpts = ok(load_point_pairs(&vpath));
+        let tentative: Vec<LabelledMatch> = all.into_iter().filter(|m| m.label == 0).collect();
+        pairs.push((name, tentative, vpts));
+    }
+    assert_eq!(pairs.len(), 24, "expected the 24 kusvod2 pairs with GT points");
+    // Pairs sharing one tentative-match file (exact equality): those matches belong to one pair
+    // of the group at most.
+    let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for (name, tentative, _) in &pairs {
+        let key = format!("{tentative:?}");
+        groups.entry(key).or_default().push(name.clone());
+    }
+
+    let mut rows = Vec::new();
+    for (name, tentative, vpts) in &pairs {
+        let (pa, pb): (Vec<_>, Vec<_>) = tentative.iter().map(|m| (m.a, m.b)).unzip();
+        let data = ok(Correspondences::from_pixels(pa, pb).map_err(|e| e.to_string()));
+        let found = verify(verifier.as_ref(), &data, SEED, name);
+        assert_eq!(found.inliers.len(), tentative.len(), "{name}: inlier mask length");
+        let f = model_matrix(&found, name);
+        let sampson = |pts: &[PointPair]| -> f64 {
+            median(&pts.iter().map(|p| sampson_pixel_sq(&f, &p.a, &p.b).sqrt()).collect::<Vec<_>>())
+        };
+        let shares_with = groups
+            .values()
+            .find(|g| g.contains(name))
+            .map(|g| g.iter().filter(|n| *n != name).cloned().collect())
+            .unwrap_or_default();
+        rows.push(KusvodRow {
+            name: name.clone(),
+            n: tentative.len(),
+            inliers: found.n_inliers(),
+            gt_points: vpts.len(),
+            median: sampson(vpts),
+            median_shifted: sampson(&shifted(vpts, -1.0)),
+            shares_with,
+            outcome: found.outcome,
+        });
+    }
+
+    // Bound on the median Sampson distance of a pair's GT points: 2 px. Measured at SEED: the 16
+    // distinct tentative sets' best pairs 0.12–1.32 px except `box` (49.8 px, outcome Planar: a
+    // box on a plane, F not determined); pairs holding another pair's matches 8.7–183 px. Over
+    // seeds 1..=30, 12–16 pairs (27 of 30 seeds ≥ 13) are within 2 px; pairs with borrowed
+    // matches never (≥ 8.06 px).
+    const BOUND_PX: f64 = 2.0;
+    println!(
+        "{:<10} {:>4} {:>4} {:>3} {:>9} {:>9}  {:<9} shares matches with",
+        "pair", "n", "inl", "GT", "median", "median-1", "outcome"
+    );
+    for r in &rows {
+        println!(
+            "{:<10} {:>4} {:>4} {:>3} {:>9.3} {:>9.3}  {:<9} {}",
+            r.name,
+            r.n,
+            r.inliers,
+            r.gt_points,
+            r.median,
+            r.median_shifted,
+            format!("{:?}", r.outcome),
+            r.shares_with.join(", ")
+        );
+    }
+    let within = |n: &String| rows.iter().any(|r| &r.name == n && r.median <= BOUND_PX);
+    let passing = rows.iter().filter(|r| r.median <= BOUND_PX).count();
+    let verified = rows.iter().filter(|r| r.outcome == Outcome::Verified).count();
+    let planar: Vec<&str> =
+        rows.iter().filter(|r| r.outcome == Outcome::Planar).map(|r| r.name.as_str()).collect();
+    // One value per distinct tentative set: its best pair (the owner, if any).
+    let best_per_set: Vec<f64> = groups
+        .values()
+        .map(|g| {
+            rows.iter()
+                .filter(|r| g.contains(&r.name))
+                .map(|r| r.median)
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    println!(
+        "{passing} of {} pairs within {BOUND_PX} px; {} distinct tentative sets, median of their best \
+         pair {:.3} px; outcomes: {verified} Verified, Planar {planar:?}",
+        rows.len(),
+        groups.len(),
+        median(&best_per_set)
+    );
+
+    for r in &rows {
+        assert!(
+            matches!(r.outcome, Outcome::Verified | Outcome::Planar),
+            "{}: outcome {:?}",
+            r.name,
+            r.outcome
+        );
+    }
+    // A model fitted to one scene's matches does not explain another scene's GT points.
+    for g in groups.values().filter(|g| g.len() > 1) {
+        let fitting: Vec<&String> = g.iter().filter(|n| within(n)).collect();
+        assert!(fitting.len() <= 1, "one tentative set fits the GT points of {fitting:?}");
+    }
+    // A large majority of the distinct tentative sets (16 here; 24 if the data gets fixed) give a
+    // model within the bound on their pair: at least all but 3 (15 of 16 at SEED).
+    assert!(
+        passing + 3 >= groups.len(),
+        "only {passing} pairs within {BOUND_PX} px for {} distinct tentative sets",
+        groups.len()
+    );
+    // Typical accuracy: the median over the distinct sets is sub-pixel (0.47 px at SEED).
+    assert!(median(&best_per_set) <= 1.0, "median over sets {} px", median(&best_per_set));
+}
