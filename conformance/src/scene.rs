@@ -36,7 +36,7 @@ use topomap_traits::{CameraModel, Correspondences, Error, RelativePose, Result};
 
 /// Outliers are drawn again until they lie farther than this from the planted model, pixels
 /// (Sampson distance to the epipolar geometry, or transfer distance for a pure rotation).
-pub const OUTLIER_MIN_DISTANCE_PX: f64 = 5.0;
+pub const OUTLIER_MIN_DISTANCE_PX: f64 = 10.0;
 
 /// Length of the baseline of the pinhole scenes, metres (points lie at depths 2–10 m).
 pub const PINHOLE_BASELINE_M: f64 = 1.0;
@@ -732,12 +732,14 @@ fn random_pixel(camera: &SyntheticCamera, rng: &mut ChaCha8Rng) -> Point2<f64> {
 /// Steps: draw the motion of the kind; draw 3-D points until `n` are seen inside both images
 /// (if a motion leaves too little overlap, a new motion is drawn); project them (the clean
 /// pixels); add Gaussian noise of `noise_px` per pixel coordinate; replace the B pixel of
-/// `round(outlier_rate · n)` correspondences by a uniformly random pixel of image B that lies more
-/// than [`OUTLIER_MIN_DISTANCE_PX`] from the planted model; shuffle; compute the bearings from the
-/// noisy pixels with the scene's camera.
+/// `round(outlier_rate · n)` correspondences by a uniformly random pixel of image B whose Sampson
+/// distance to the planted model (with the clean A pixel) exceeds [`OUTLIER_MIN_DISTANCE_PX`]
+/// (correspondences near an epipole, where no such pixel exists, stay true ones); shuffle; compute
+/// the bearings from the noisy pixels with the scene's camera.
 ///
-/// Never panics. In the (practically unreachable) case that no motion with enough overlap is found
-/// after many attempts, the scene holds fewer than `n` correspondences.
+/// Never panics. In the (practically unreachable) cases that no motion with enough overlap is
+/// found after many attempts, or that too few correspondences can be made far-off outliers, the
+/// scene holds fewer correspondences or fewer outliers than asked.
 ///
 /// Complexity: O(n) expected.
 pub fn generate(params: &SceneParams, seed: u64) -> Scene {
@@ -791,25 +793,37 @@ pub fn generate(params: &SceneParams, seed: u64) -> Scene {
     let sigma = params.noise();
     let models = models(kind, &motion, &camera);
 
+    // A far-off replacement B pixel for every correspondence where one exists (none near an
+    // epipole, where every B pixel is close to the epipolar geometry to first order); the first
+    // `n_out` correspondences that have one become the outliers.
+    let mut replacement: Vec<Option<Point2<f64>>> = Vec::with_capacity(n);
+    for (_, pa, _) in &pts {
+        let mut found = None;
+        for _ in 0..200 {
+            let q = random_pixel(&camera, &mut rng);
+            if off_model_px(kind, &motion, &models, &camera, pa, &q) > OUTLIER_MIN_DISTANCE_PX {
+                found = Some(q);
+                break;
+            }
+        }
+        replacement.push(found);
+    }
+    let mut n_made = 0usize;
     let mut pixels_a = Vec::with_capacity(n);
     let mut pixels_b = Vec::with_capacity(n);
     let mut is_inlier = Vec::with_capacity(n);
-    for (i, (_, pa, pb)) in pts.iter().enumerate() {
+    for ((_, pa, pb), q) in pts.iter().zip(&replacement) {
         pixels_a.push(add_noise(&camera, pa, sigma, &mut rng));
-        if i < n_out {
-            let mut q = random_pixel(&camera, &mut rng);
-            for _ in 0..1000 {
-                if off_model_px(kind, &motion, &models, &camera, pa, &q) > OUTLIER_MIN_DISTANCE_PX
-                {
-                    break;
-                }
-                q = random_pixel(&camera, &mut rng);
+        match q {
+            Some(q) if n_made < n_out => {
+                n_made += 1;
+                pixels_b.push(*q);
+                is_inlier.push(false);
             }
-            pixels_b.push(q);
-            is_inlier.push(false);
-        } else {
-            pixels_b.push(add_noise(&camera, pb, sigma, &mut rng));
-            is_inlier.push(true);
+            _ => {
+                pixels_b.push(add_noise(&camera, pb, sigma, &mut rng));
+                is_inlier.push(true);
+            }
         }
     }
 

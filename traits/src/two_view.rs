@@ -376,15 +376,18 @@ pub trait MinimalSolver: Send + Sync {
     }
 
     /// Weighted non-minimal refit on `indices` (weights in `[0, 1]`, same length, or `None` for all 1),
-    /// appending models to `out`. Default: no refit.
+    /// appending models to `out`. `start` is the current model (the RANSAC or IRLS estimate that
+    /// selected `indices`): iterative refits start from it, linear ones may ignore it. Default: no
+    /// refit.
     fn refit(
         &self,
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
+        start: &Self::Model,
         out: &mut Vec<Self::Model>,
     ) {
-        let _ = (data, indices, weights, out);
+        let _ = (data, indices, weights, start, out);
     }
 
     /// Cheap rejection of a sample before solving (collinearity, orientation). Default: accept.

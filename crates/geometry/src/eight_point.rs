@@ -465,28 +465,82 @@ pub fn essential_8pt(
         .map(|i| (i, weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0)))
         .filter(|&(_, w)| w > 0.0)
         .collect();
+    let mut ua = Vec::with_capacity(rows.len());
+    let mut ub = Vec::with_capacity(rows.len());
+    for &(i, _) in &rows {
+        ua.push(unit3(a.get(i)?)?);
+        ub.push(unit3(b.get(i)?)?);
+    }
+    let ca = bearing_conditioner(&ua);
+    let cb = bearing_conditioner(&ub);
     let mut m = DMatrix::<f64>::zeros(rows.len(), 9);
-    for (r, &(i, w)) in rows.iter().enumerate() {
-        let ua = unit3(a.get(i)?)?;
-        let ub = unit3(b.get(i)?)?;
+    for (r, &(_, w)) in rows.iter().enumerate() {
         let sw = w.sqrt();
-        for (c, v) in epipolar_row(ua, ub).iter().enumerate() {
+        for (c, v) in epipolar_row(apply3(&ca, ua[r]), apply3(&cb, ub[r]))
+            .iter()
+            .enumerate()
+        {
             m[(r, c)] = sw * v;
         }
     }
     let e = smallest_right_singular_vector(m)?;
-    project_essential(&mat_from_row_major(&e))
+    project_essential(&(cb.transpose() * mat_from_row_major(&e) * ca))
+}
+
+/// Hartley-style conditioning of unit bearings: rotate the mean bearing onto +z, then scale x and y
+/// so that their RMS is 1 (the tangent-plane analogue of Hartley's normalization). Without it, the
+/// linear 8-point system of a narrow-field camera is badly conditioned (x, y ≪ z). Bearings spread
+/// over the sphere (panoramas: mean bearing shorter than 1/2) are already well conditioned and get
+/// the identity.
+fn bearing_conditioner(v: &[[f64; 3]]) -> Matrix3<f64> {
+    let n = v.len().max(1) as f64;
+    let mean = v
+        .iter()
+        .fold(Vector3::zeros(), |acc, u| acc + Vector3::new(u[0], u[1], u[2]))
+        / n;
+    let len = mean.norm();
+    if !(len > 0.5) {
+        return Matrix3::identity();
+    }
+    let Some(q) = nalgebra::Rotation3::rotation_between(&(mean / len), &Vector3::z()) else {
+        return Matrix3::identity();
+    };
+    let q = *q.matrix();
+    let mut sq = 0.0;
+    for u in v {
+        let r = q * Vector3::new(u[0], u[1], u[2]);
+        sq += r.x * r.x + r.y * r.y;
+    }
+    let rms = (sq / (2.0 * n)).sqrt();
+    if !(rms > 1e-12 && rms.is_finite()) {
+        return Matrix3::identity();
+    }
+    Matrix3::from_diagonal(&Vector3::new(1.0 / rms, 1.0 / rms, 1.0)) * q
+}
+
+#[inline]
+fn apply3(c: &Matrix3<f64>, u: [f64; 3]) -> [f64; 3] {
+    let r = c * Vector3::new(u[0], u[1], u[2]);
+    [r.x, r.y, r.z]
 }
 
 /// Essential matrix from exactly eight bearing correspondences without heap allocation (the
 /// minimal path of [`EightPointE`]).
 fn essential_8pt_minimal(a: &[Vector3<f64>; 8], b: &[Vector3<f64>; 8]) -> Option<Matrix3<f64>> {
+    let mut ua = [[0.0f64; 3]; 8];
+    let mut ub = [[0.0f64; 3]; 8];
+    for k in 0..8 {
+        ua[k] = unit3(&a[k])?;
+        ub[k] = unit3(&b[k])?;
+    }
+    let ca = bearing_conditioner(&ua);
+    let cb = bearing_conditioner(&ub);
     let mut rows = [[0.0f64; 9]; 8];
-    for ((row, va), vb) in rows.iter_mut().zip(a).zip(b) {
-        *row = epipolar_row(unit3(va)?, unit3(vb)?);
+    for (k, row) in rows.iter_mut().enumerate() {
+        *row = epipolar_row(apply3(&ca, ua[k]), apply3(&cb, ub[k]));
     }
     let e = null_vector_8x9(&rows)?;
-    project_essential(&mat_from_row_major(&e))
+    project_essential(&(cb.transpose() * mat_from_row_major(&e) * ca))
 }
 
 /// Gathers the eight samples at `sample` from `a` and `b`; `None` if `sample` does not have eight
@@ -626,11 +680,22 @@ impl MinimalSolver for EightPointF {
         }
     }
 
+    fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
+        match data.pixels().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+            Some((pa, pb)) => residual::sampson_pixel_sq(model, pa, pb),
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Weighted 8-point on `indices`, with each row also divided by its Sampson gradient under
+    /// `start` (when `start` is a valid F), so that the linear fit minimizes the Sampson distance
+    /// to first order instead of the algebraic error.
     fn refit(
         &self,
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
+        start: &Self::Model,
         out: &mut Vec<Self::Model>,
     ) {
         let Some((a, b)) = data.pixels() else {
@@ -639,7 +704,14 @@ impl MinimalSolver for EightPointF {
         let Some((sa, sb)) = gather_refit(a, b, indices, weights) else {
             return;
         };
-        if let Some(f) = fundamental_8pt(&sa, &sb, weights) {
+        let w = sampson_weights(weights, sa.len(), |k| {
+            let pa = Vector3::new(sa[k].x, sa[k].y, 1.0);
+            let pb = Vector3::new(sb[k].x, sb[k].y, 1.0);
+            let fa = start * pa;
+            let ftb = start.transpose() * pb;
+            fa.x * fa.x + fa.y * fa.y + ftb.x * ftb.x + ftb.y * ftb.y
+        });
+        if let Some(f) = fundamental_8pt(&sa, &sb, w.as_deref().or(weights)) {
             out.push(f);
         }
     }
@@ -712,11 +784,22 @@ impl MinimalSolver for EightPointE {
         }
     }
 
+    fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
+        match data.bearings().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+            Some((va, vb)) => residual::sampson_bearing_sq(model, va, vb),
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Weighted 8-point on `indices`, with each row also divided by its spherical Sampson gradient
+    /// under `start` (when `start` is a valid E): the linear fit then minimizes the angular Sampson
+    /// error to first order instead of the algebraic error.
     fn refit(
         &self,
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
+        start: &Self::Model,
         out: &mut Vec<Self::Model>,
     ) {
         let Some((a, b)) = data.bearings() else {
@@ -725,7 +808,14 @@ impl MinimalSolver for EightPointE {
         let Some((sa, sb)) = gather_refit(a, b, indices, weights) else {
             return;
         };
-        if let Some(e) = essential_8pt(&sa, &sb, weights) {
+        let w = sampson_weights(weights, sa.len(), |k| {
+            let (va, vb) = (sa[k].normalize(), sb[k].normalize());
+            let ea = start * va;
+            let etb = start.transpose() * vb;
+            let c = vb.dot(&ea);
+            ea.norm_squared() + etb.norm_squared() - 2.0 * c * c
+        });
+        if let Some(e) = essential_8pt(&sa, &sb, w.as_deref().or(weights)) {
             out.push(e);
         }
     }
@@ -784,6 +874,32 @@ impl MinimalSolver for EightPointE {
             pose,
         }
     }
+}
+
+
+/// Row weights for a Sampson-weighted linear refit: `w_k / g_k` with `g_k` the squared Sampson
+/// gradient of row `k` under the start model (`gradient(k)`), rescaled to a maximum of 1. `None`
+/// (use the plain weights) when the start model gives no usable gradient, e.g. a zero matrix.
+fn sampson_weights(
+    weights: Option<&[f64]>,
+    n: usize,
+    gradient: impl Fn(usize) -> f64,
+) -> Option<Vec<f64>> {
+    let mut w = Vec::with_capacity(n);
+    for k in 0..n {
+        let g = gradient(k);
+        let base = weights.and_then(|w| w.get(k)).copied().unwrap_or(1.0);
+        if !(g.is_finite() && g > 0.0) {
+            return None;
+        }
+        w.push(base / g);
+    }
+    let max = w.iter().copied().fold(0.0, f64::max);
+    if !(max.is_finite() && max > 0.0) {
+        return None;
+    }
+    w.iter_mut().for_each(|x| *x /= max);
+    Some(w)
 }
 
 #[cfg(test)]
@@ -1262,7 +1378,7 @@ mod tests {
         assert!(res.iter().all(|r| *r < 1e-12), "residuals {res:?}");
         let all: Vec<usize> = (0..40).collect();
         let mut refit = Vec::new();
-        solver.refit(&data, &all, Some(&vec![0.5; 40]), &mut refit);
+        solver.refit(&data, &all, Some(&vec![0.5; 40]), &Matrix3::zeros(), &mut refit);
         assert_eq!(refit.len(), 1);
         assert!(max_sampson(&refit[0], &s.a, &s.b) < 1e-8);
         let tv = solver.to_two_view(&models[0], &data, &all);
@@ -1272,8 +1388,8 @@ mod tests {
         let mut none = Vec::new();
         solver.solve(&data, &sample[..7], &mut none);
         solver.solve(&data, &[0, 1, 2, 3, 4, 5, 6, 99], &mut none);
-        solver.refit(&data, &[0, 1, 2, 3, 4, 5, 6, 99], None, &mut none);
-        solver.refit(&data, &all, Some(&[1.0; 3]), &mut none);
+        solver.refit(&data, &[0, 1, 2, 3, 4, 5, 6, 99], None, &Matrix3::zeros(), &mut none);
+        solver.refit(&data, &all, Some(&[1.0; 3]), &Matrix3::zeros(), &mut none);
         assert!(none.is_empty());
         assert!(!solver.sample_ok(&data, &[0, 1, 2, 3, 4, 5, 6, 99]));
     }
@@ -1334,7 +1450,7 @@ mod tests {
             assert!(res.iter().all(|r| *r < 1e-18), "residuals {res:?}");
             let all: Vec<usize> = (0..40).collect();
             let mut refit = Vec::new();
-            solver.refit(&data, &all, None, &mut refit);
+            solver.refit(&data, &all, None, &Matrix3::zeros(), &mut refit);
             assert_eq!(refit.len(), 1);
             let tv = solver.to_two_view(&e, &data, &all);
             assert_eq!(tv.kind, ModelKind::Essential);

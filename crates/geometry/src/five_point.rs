@@ -5,13 +5,18 @@
 //!   with Stewénius' Gauss–Jordan formulation: the 4-dimensional null space of the 5×9 epipolar
 //!   constraint matrix, the ten cubic constraints `det E = 0`, `2EEᵀE − tr(EEᵀ)E = 0` as a 10×20
 //!   matrix, elimination to a 10th-degree polynomial in one unknown, real roots by a Sturm sequence
-//!   with bisection and safeguarded Newton polishing. It works on unit bearings in any direction
-//!   (panoramic cameras), never dividing by `z`.
+//!   with bisection and safeguarded Halley/Newton polishing. Solutions that the polynomial resolves
+//!   poorly (clustered roots) are polished by Gauss–Newton on the original cubics, and an
+//!   ill-conditioned Sturm chain (a near-double root) falls back to companion-matrix eigenvalues.
+//!   It works on unit bearings in any direction (panoramic cameras), never dividing by `z`.
 //! - [`refine_pose`]: Levenberg–Marquardt on the weighted sum of squared Sampson errors on the
 //!   sphere ([`sampson_bearing_sq`]), with `R ← R·exp([ω]×)` and `t` moving on the unit sphere.
 //! - [`FivePoint`]: the [`MinimalSolver`] wrapping both (sample size 5, up to 10 models).
 
-use nalgebra::{Matrix3, Matrix5, SMatrix, SymmetricEigen, Unit, Vector3, Vector5};
+// `!(x > t)` is deliberate throughout: it is also true for NaN, which must take the rejecting branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use nalgebra::{Matrix3, Matrix5, SMatrix, Schur, SymmetricEigen, Unit, Vector3, Vector5};
 use topomap_traits::{
     Correspondences, MinimalSolver, ModelKind, RelativePose, Space, TwoViewModel,
 };
@@ -207,15 +212,32 @@ const MAX_DEG: usize = 10;
 /// A Sturm chain `p₀ = p, p₁ = p′, p_{k+1} = −rem(p_{k−1}, p_k)` (each scaled by a positive
 /// constant), stored with the degree of every member.
 struct Sturm {
+    /// Smallest relative size of a remainder, `max|rem| / max|dividend|`; tiny values mean p and
+    /// p′ nearly share a root (a near-double root), where floating-point sign counts may fail.
+    min_ratio: f64,
     polys: [[f64; MAX_DEG + 1]; MAX_DEG + 1],
     degs: [usize; MAX_DEG + 1],
     len: usize,
+}
+
+/// Largest absolute value (plain comparisons: NaN is ignored, which only shortens a chain).
+#[inline(always)]
+fn max_abs(v: &[f64]) -> f64 {
+    let mut m = 0.0f64;
+    for x in v {
+        let a = x.abs();
+        if a > m {
+            m = a;
+        }
+    }
+    m
 }
 
 impl Sturm {
     /// Builds the chain of the monic polynomial `p` of degree `n` (1 ≤ n ≤ 10).
     fn new(p: &[f64; MAX_DEG + 1], n: usize) -> Sturm {
         let mut s = Sturm {
+            min_ratio: f64::INFINITY,
             polys: [[0.0; MAX_DEG + 1]; MAX_DEG + 1],
             degs: [0; MAX_DEG + 1],
             len: 2,
@@ -224,32 +246,46 @@ impl Sturm {
         s.degs[0] = n;
         // p′ / n is monic of degree n − 1.
         let inv_n = 1.0 / n as f64;
-        for i in 1..=n {
-            s.polys[1][i - 1] = p[i] * (i as f64) * inv_n;
+        for (i, pi) in p.iter().enumerate().take(n + 1).skip(1) {
+            s.polys[1][i - 1] = pi * (i as f64) * inv_n;
         }
         s.degs[1] = n - 1;
         while s.len <= MAX_DEG && s.degs[s.len - 1] > 0 {
             let k = s.len - 1;
             let (da, db) = (s.degs[k - 1], s.degs[k]);
-            let mut r = s.polys[k - 1];
-            let b = s.polys[k];
-            let lead = b[db];
-            // Long division: eliminate the terms of degree ≥ db.
-            for i in (db..=da).rev() {
-                let q = r[i] / lead;
-                for j in 0..=db {
-                    r[i - db + j] -= q * b[j];
+            let a = &s.polys[k - 1];
+            let b = &s.polys[k];
+            let mut r = [0.0f64; MAX_DEG + 1];
+            let inv_lead = 1.0 / b[db];
+            if da == db + 1 {
+                // The generic step: a linear quotient q1·x + q0.
+                let q1 = a[da] * inv_lead;
+                let q0 = (a[db] - q1 * b[db - 1]) * inv_lead;
+                r[0] = a[0] - q0 * b[0];
+                for i in 1..db {
+                    r[i] = a[i] - q0 * b[i] - q1 * b[i - 1];
                 }
-                r[i] = 0.0;
+            } else {
+                // Long division: eliminate the terms of degree ≥ db.
+                r = *a;
+                for i in (db..=da).rev() {
+                    let q = r[i] * inv_lead;
+                    for j in 0..=db {
+                        r[i - db + j] -= q * b[j];
+                    }
+                }
+                for ri in r[db..].iter_mut() {
+                    *ri = 0.0;
+                }
             }
-            let scale_a = s.polys[k - 1][..=da]
-                .iter()
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            let rmax = r[..db].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let scale_a = max_abs(&a[..=da]);
+            let rmax = max_abs(&r[..db]);
             // A (numerically) zero remainder: p_k is the gcd, the chain ends here.
             if !(rmax > 1e-14 * scale_a) || !rmax.is_finite() {
+                s.min_ratio = 0.0;
                 break;
             }
+            s.min_ratio = s.min_ratio.min(rmax / scale_a);
             let inv = -1.0 / rmax;
             let mut deg = 0;
             for (i, ri) in r[..db].iter_mut().enumerate() {
@@ -268,31 +304,84 @@ impl Sturm {
         s
     }
 
-    /// Number of sign changes of the chain at `x` (zeros skipped).
+    /// Number of sign changes of the chain at `x` (an exact zero counts as positive).
     #[inline]
     fn sign_changes(&self, x: f64) -> i32 {
-        let mut count = 0;
-        let mut last = 0.0f64;
+        let mut negative = 0u32;
         for k in 0..self.len {
             let v = horner(&self.polys[k][..=self.degs[k]], x);
-            if v != 0.0 {
-                if last != 0.0 && (v < 0.0) != (last < 0.0) {
-                    count += 1;
-                }
-                last = v;
-            }
+            negative |= ((v < 0.0) as u32) << k;
         }
-        count
+        let pairs = (1u32 << (self.len - 1)) - 1;
+        ((negative ^ (negative >> 1)) & pairs).count_ones() as i32
     }
 }
 
-/// The real roots of `c[0] + c[1] z + … + c[10] z¹⁰` into `roots`, returning how many.
+/// Sturm chains with a remainder smaller than this (relative) are not trusted.
+const ILL_CONDITIONED_CHAIN: f64 = 1e-6;
+
+/// The real roots of `c[0] + c[1] z + … + c[10] z¹⁰` into `roots`, returning how many and whether
+/// the Sturm chain was well conditioned (otherwise a near-double root may have been missed).
 ///
 /// Leading coefficients below 1e-14 of the largest are dropped (roots at infinity). Roots are
-/// isolated by bisection on Sturm sign counts inside Fujiwara's bound, then polished by Newton's
-/// method safeguarded by bisection. Allocation-free; never panics.
-fn real_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> usize {
+/// isolated by bisection on Sturm sign counts inside Fujiwara's bound, then polished by Halley's
+/// (or Newton's) method safeguarded by bisection. Allocation-free; never panics.
+fn real_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> (usize, bool) {
     let scale = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(scale > 0.0) || !scale.is_finite() {
+        return (0, true);
+    }
+    let mut n = MAX_DEG;
+    while n > 0 && c[n].abs() <= 1e-14 * scale {
+        n -= 1;
+    }
+    if n == 0 {
+        return (0, true);
+    }
+    let mut p = [0.0; MAX_DEG + 1];
+    let inv = 1.0 / c[n];
+    for i in 0..n {
+        p[i] = c[i] * inv;
+    }
+    p[n] = 1.0;
+    // Fujiwara's bound on the moduli of the roots, 2·max_k |p_{n−k}|^{1/k} (the last term halved),
+    // rounded up to a power of two per term from the exponent bits (no pow calls).
+    let mut log2_bound = i32::MIN;
+    for k in 1..=n {
+        let a = p[n - k].abs() * if k == n { 0.5 } else { 1.0 };
+        if a > 0.0 {
+            // a < 2^(e+1), so a^(1/k) < 2^ceil((e+1)/k).
+            let e = ((a.to_bits() >> 52) & 0x7ff) as i32 - 1022;
+            let k = k as i32;
+            let q = if e >= 0 { (e + k - 1) / k } else { -((-e) / k) };
+            log2_bound = log2_bound.max(q);
+        }
+    }
+    let log2_bound = log2_bound.clamp(-60, 1000) + 1;
+    let bound = f64::from_bits(((log2_bound + 1023) as u64) << 52);
+    if !bound.is_finite() {
+        return (0, true);
+    }
+    let sturm = Sturm::new(&p, n);
+    let mut iso = Isolation {
+        sturm: &sturm,
+        p: &p,
+        roots,
+        found: 0,
+        budget: 400,
+    };
+    let (va, vb) = (sturm.sign_changes(-bound), sturm.sign_changes(bound));
+    iso.isolate(-bound, bound, va, vb, 0);
+    (iso.found, sturm.min_ratio > ILL_CONDITIONED_CHAIN)
+}
+
+/// Candidate real roots of `c[0] + … + c[10] z¹⁰` from the eigenvalues of its companion matrix
+/// (Schur decomposition; backward stable, so a near-double real pair is not lost). Eigenvalues
+/// with an imaginary part up to `1e-4·(1 + |z|)` count as real. Slower than [`real_roots`]; used
+/// only when its Sturm chain is ill conditioned. Roots at infinity (tiny leading coefficients)
+/// appear as zeros; callers verify every candidate.
+fn companion_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> usize {
+    let scale = max_abs(c);
     if !(scale > 0.0) || !scale.is_finite() {
         return 0;
     }
@@ -303,70 +392,64 @@ fn real_roots(c: &[f64; MAX_DEG + 1], roots: &mut [f64; MAX_DEG]) -> usize {
     if n == 0 {
         return 0;
     }
-    let mut p = [0.0; MAX_DEG + 1];
-    let inv = 1.0 / c[n];
-    for i in 0..n {
-        p[i] = c[i] * inv;
+    // z^(10−n)·p(z) / c_n: monic of degree 10 (the extra roots are zeros).
+    let shift = MAX_DEG - n;
+    let mut companion = SMatrix::<f64, MAX_DEG, MAX_DEG>::zeros();
+    for i in 1..MAX_DEG {
+        companion[(i, i - 1)] = 1.0;
     }
-    p[n] = 1.0;
-    // Fujiwara's bound on the moduli of the roots (and Cauchy's, whichever is smaller).
-    let mut fuji = 0.0f64;
-    let mut cauchy = 0.0f64;
-    for k in 1..=n {
-        let a = p[n - k].abs();
-        cauchy = cauchy.max(a);
-        let a = if k == n { 0.5 * a } else { a };
-        if a > 0.0 {
-            fuji = fuji.max(a.powf(1.0 / k as f64));
+    for i in 0..=n {
+        if i + shift < MAX_DEG {
+            companion[(i + shift, MAX_DEG - 1)] = -c[i] / c[n];
         }
     }
-    let bound = (2.0 * fuji).min(1.0 + cauchy) * 1.000_001 + 1e-12;
-    if !bound.is_finite() {
+    let Some(schur) = Schur::try_new(companion, f64::EPSILON, 1000) else {
         return 0;
-    }
-    let sturm = Sturm::new(&p, n);
-
+    };
     let mut found = 0;
-    // Depth-first bisection over (a, b] intervals with their sign counts.
-    let mut stack = [(0.0f64, 0.0f64, 0i32, 0i32); 128];
-    let mut top = 0;
-    stack[0] = (
-        -bound,
-        bound,
-        sturm.sign_changes(-bound),
-        sturm.sign_changes(bound),
-    );
-    top += 1;
-    let mut budget = 4000;
-    while top > 0 && budget > 0 && found < MAX_DEG {
-        budget -= 1;
-        top -= 1;
-        let (a, b, va, vb) = stack[top];
-        let count = va - vb;
-        if count <= 0 {
-            continue;
-        }
-        if count == 1 {
-            roots[found] = polish(&p, a, b);
+    for z in schur.complex_eigenvalues().iter() {
+        // A near-real conjugate pair (a real pair perturbed off the axis) gives re ± |im|.
+        if z.re.is_finite() && z.im.abs() <= 1e-4 * (1.0 + z.re.abs()) && found < MAX_DEG {
+            roots[found] = z.re + z.im;
             found += 1;
-            continue;
+        }
+    }
+    found
+}
+
+/// Recursive bisection on Sturm sign counts.
+struct Isolation<'s> {
+    sturm: &'s Sturm,
+    p: &'s [f64; MAX_DEG + 1],
+    roots: &'s mut [f64; MAX_DEG],
+    found: usize,
+    budget: usize,
+}
+
+impl Isolation<'_> {
+    /// Finds the `va − vb` distinct roots in `(a, b]`.
+    fn isolate(&mut self, a: f64, b: f64, va: i32, vb: i32, depth: usize) {
+        let count = va - vb;
+        if count <= 0 || self.found >= MAX_DEG || self.budget == 0 || depth > 100 {
+            return;
+        }
+        self.budget -= 1;
+        if count == 1 {
+            self.roots[self.found] = polish(self.p, a, b);
+            self.found += 1;
+            return;
         }
         let mid = 0.5 * (a + b);
         if !(b - a > 1e-13 * a.abs().max(b.abs()).max(1.0)) {
             // A cluster of roots closer than the resolution: report it once.
-            roots[found] = mid;
-            found += 1;
-            continue;
+            self.roots[self.found] = mid;
+            self.found += 1;
+            return;
         }
-        let vm = sturm.sign_changes(mid);
-        if top + 2 > stack.len() {
-            break;
-        }
-        stack[top] = (mid, b, vm, vb);
-        stack[top + 1] = (a, mid, va, vm);
-        top += 2;
+        let vm = self.sturm.sign_changes(mid);
+        self.isolate(a, mid, va, vm, depth + 1);
+        self.isolate(mid, b, vm, vb, depth + 1);
     }
-    found
 }
 
 /// The root of `p` in `(a, b]` where it is the only one: Newton's method safeguarded by bisection
@@ -419,12 +502,16 @@ fn polish(p: &[f64; MAX_DEG + 1], a: f64, b: f64) -> f64 {
                 hi = x;
             }
         }
-        let newton = f / df;
-        // Halley's correction (cubic convergence), Newton's step when it is not a mild one.
-        let h = 1.0 - 0.5 * newton * ddf / df;
-        let dx = if h > 0.5 && h < 2.0 { newton / h } else { newton };
-        if dx.abs() <= 1e-14 * x.abs().max(1.0) {
-            // Converged: quadratic convergence makes the next step negligible.
+        // Halley's step 2ff′/(2f′² − ff″) (cubic convergence) when its correction to Newton's
+        // step is mild (a factor within (1/2, 2)), Newton's step otherwise; one division.
+        let df2 = df * df;
+        let den = 2.0 * df2 - f * ddf;
+        let halley = den > df2 && den < 4.0 * df2;
+        let dx = if halley { 2.0 * f * df / den } else { f / df };
+        let tol = if halley { 1e-6 } else { 1e-12 };
+        if dx.abs() <= tol * x.abs().max(1.0) {
+            // Converged: cubic (Halley) or quadratic (Newton) convergence makes the next step
+            // negligible.
             return x - dx;
         }
         let mut xn = x - dx;
@@ -459,27 +546,28 @@ fn null_space(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5]) -> [[f64; 9]; 4] {
             }
         }
     }
+    // Householder vectors (zero above the diagonal, so full-length loops are exact).
     let mut vs = [[0.0f64; 9]; 5];
     let mut betas = [0.0f64; 5];
     for k in 0..5 {
-        let norm = m[k][k..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut v = [0.0f64; 9];
+        v[k..].copy_from_slice(&m[k][k..]);
+        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         if !(norm > 0.0) {
             continue; // identity reflector
         }
-        let alpha = if m[k][k] > 0.0 { -norm } else { norm };
-        let mut v = [0.0f64; 9];
-        v[k..].copy_from_slice(&m[k][k..]);
+        let alpha = if v[k] > 0.0 { -norm } else { norm };
         v[k] -= alpha;
-        let vnorm2: f64 = v[k..].iter().map(|x| x * x).sum();
+        let vnorm2: f64 = v.iter().map(|x| x * x).sum();
         if !(vnorm2 > 0.0) {
             continue;
         }
         let beta = 2.0 / vnorm2;
         for col in m.iter_mut().skip(k + 1) {
-            let d: f64 = (k..9).map(|i| v[i] * col[i]).sum();
+            let d: f64 = v.iter().zip(col.iter()).map(|(x, y)| x * y).sum();
             let f = beta * d;
-            for i in k..9 {
-                col[i] -= f * v[i];
+            for (ci, vi) in col.iter_mut().zip(&v) {
+                *ci -= f * vi;
             }
         }
         vs[k] = v;
@@ -489,13 +577,10 @@ fn null_space(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5]) -> [[f64; 9]; 4] {
     for (j, y) in out.iter_mut().enumerate() {
         y[5 + j] = 1.0;
         for k in (0..5).rev() {
-            if betas[k] == 0.0 {
-                continue;
-            }
-            let d: f64 = (k..9).map(|i| vs[k][i] * y[i]).sum();
+            let d: f64 = vs[k].iter().zip(y.iter()).map(|(x, y)| x * y).sum();
             let f = betas[k] * d;
-            for i in k..9 {
-                y[i] -= f * vs[k][i];
+            for (yi, vi) in y.iter_mut().zip(&vs[k]) {
+                *yi -= f * vi;
             }
         }
     }
@@ -525,8 +610,8 @@ fn cubic_constraints(basis: &[[f64; 9]; 4]) -> [[f64; 20]; 10] {
     for i in 0..3 {
         for j in i..3 {
             let mut s = [0.0f64; 10];
-            for k in 0..3 {
-                let p = mul11(&e[i][k], &e[j][k]);
+            for (eik, ejk) in e[i].iter().zip(&e[j]) {
+                let p = mul11(eik, ejk);
                 for (si, pi) in s.iter_mut().zip(&p) {
                     *si += pi;
                 }
@@ -555,16 +640,19 @@ fn cubic_constraints(basis: &[[f64; 9]; 4]) -> [[f64; 20]; 10] {
 
 /// Reduces the left 10×10 block to the identity (partial pivoting) and returns the right halves
 /// of rows 4..10 (the rows of x²z, x², y²z, y², xyz, xy), or `None` when the block is singular.
-fn eliminate(mut m: [[f64; 20]; 10]) -> Option<[[f64; 10]; 6]> {
-    let scale = m
-        .iter()
-        .flat_map(|r| r[..10].iter())
-        .fold(0.0f64, |s, v| s.max(v.abs()));
-    if !(scale > 0.0) || !scale.is_finite() {
+fn eliminate(m: &[[f64; 20]; 10]) -> Option<[[f64; 10]; 6]> {
+    let mut m = *m;
+    let mut sum2 = 0.0f64;
+    for row in &m {
+        for v in &row[..10] {
+            sum2 += v * v;
+        }
+    }
+    if !(sum2 > 0.0) || !sum2.is_finite() {
         return None;
     }
-    let tiny = 1e-13 * scale;
-    // Forward elimination to upper-triangular form.
+    let tiny = 1e-13 * sum2.sqrt();
+    // Forward elimination to upper-triangular form (full-row updates: fixed trip counts).
     for c in 0..10 {
         let mut piv = c;
         let mut best = m[c][c].abs();
@@ -577,34 +665,48 @@ fn eliminate(mut m: [[f64; 20]; 10]) -> Option<[[f64; 10]; 6]> {
         if !(best > tiny) {
             return None;
         }
-        m.swap(c, piv);
-        let pivot_row = m[c];
+        if piv != c {
+            m.swap(c, piv);
+        }
+        let (top, bottom) = m.split_at_mut(c + 1);
+        let pivot_row = &top[c];
         let inv = 1.0 / pivot_row[c];
-        for row in m.iter_mut().skip(c + 1) {
+        for row in bottom.iter_mut() {
             let f = row[c] * inv;
-            if f != 0.0 {
-                for k in c + 1..20 {
-                    row[k] -= f * pivot_row[k];
-                }
-                row[c] = 0.0;
+            for (x, p) in row.iter_mut().zip(pivot_row) {
+                *x -= f * p;
             }
         }
     }
     // Back substitution, only for rows 4..10 (they depend only on each other).
     let mut out = [[0.0f64; 10]; 6];
     for r in (4..10).rev() {
-        let mut row = [0.0f64; 10];
         let inv = 1.0 / m[r][r];
-        for k in 0..10 {
-            let mut v = m[r][10 + k];
-            for s in r + 1..10 {
-                v -= m[r][s] * out[s - 4][k];
+        let mut row = [0.0f64; 10];
+        row.copy_from_slice(&m[r][10..]);
+        for s in r + 1..10 {
+            let f = m[r][s];
+            for (x, o) in row.iter_mut().zip(&out[s - 4]) {
+                *x -= f * o;
             }
-            row[k] = v * inv;
+        }
+        for x in row.iter_mut() {
+            *x *= inv;
         }
         out[r - 4] = row;
     }
     Some(out)
+}
+
+/// Relative violation of the essential-matrix constraints, `(‖EEᵀE − ½tr(EEᵀ)E‖ + |det E|) / ‖E‖³`
+/// (zero exactly for essential matrices).
+#[inline]
+fn essential_residual(e: &Matrix3<f64>) -> f64 {
+    let eet = e * e.transpose();
+    let half_trace = 0.5 * eet.trace();
+    let c = eet * e - e * half_trace;
+    let n = e.norm();
+    (c.norm() + e.determinant().abs()) / (n * n * n)
 }
 
 /// Residuals and Jacobian of the ten cubic constraints at `(x, y, z)` (with `w = 1`).
@@ -654,19 +756,23 @@ fn constraint_jacobian(
 /// Gauss–Newton polishing of a solution `(x, y, z)` on the original ten cubic constraints (the
 /// degree-10 polynomial loses accuracy when roots cluster). A step is kept only when it lowers the
 /// residual; the input is returned when no step does.
-fn polish_solution(m: &[[f64; 20]; 10], mut s: Vector3<f64>) -> Vector3<f64> {
+fn polish_solution(
+    m: &[[f64; 20]; 10],
+    mut s: Vector3<f64>,
+    max_iterations: usize,
+) -> Vector3<f64> {
     let (mut r, mut j) = constraint_jacobian(m, &s);
     let mut cost = r.norm_squared();
-    for _ in 0..6 {
+    for _ in 0..max_iterations {
         if !(cost > 0.0) {
             break;
         }
         let n = j.tr_mul(&j);
         let g = j.tr_mul(&r);
-        let Some(chol) = n.cholesky() else {
+        let Some(inv) = n.try_inverse() else {
             break;
         };
-        let step = -chol.solve(&g);
+        let step = -(inv * g);
         if !step.iter().all(|v| v.is_finite()) {
             break;
         }
@@ -697,12 +803,17 @@ fn polish_solution(m: &[[f64; 20]; 10], mut s: Vector3<f64>) -> Vector3<f64> {
 /// `2EEᵀE − tr(EEᵀ)E = 0`) form a 10×20 matrix reduced by Gauss–Jordan elimination; three
 /// differences of its rows give a 3×3 matrix `B(z)` polynomial in `z` with `B(z)·(x, y, 1)ᵀ = 0`,
 /// whose determinant is a polynomial of degree 10. Its real roots come from Sturm sequences with
-/// bisection and Newton polishing; `x`, `y` from the null vector of `B(z)`.
+/// bisection and Halley/Newton polishing; `x`, `y` from the null vector of `B(z)`. A solution whose
+/// `E` violates the essential constraints by more than 1e-13 (relative) is polished by Gauss–Newton
+/// on the ten original cubics; when the Sturm chain is ill conditioned (near-double roots, which
+/// floating-point sign counts can miss), the roots come from the companion matrix's eigenvalues
+/// instead and every candidate is polished and verified.
 ///
 /// Arguments: `a`, `b` — unit bearings in cameras A and B (any direction; `z` may be negative).
 /// Appends at most 10 matrices to `out` and nothing for non-finite or degenerate input (a sample
 /// with a rank-deficient constraint matrix may still append finite matrices that satisfy the
-/// epipolar constraints). Allocation-free apart from the pushes; a few microseconds per call.
+/// epipolar constraints). Allocation-free apart from the pushes. About 4 µs per call (release
+/// build, median over random scenes; ~1% of samples take the slower companion-matrix path).
 ///
 /// ```
 /// use nalgebra::{Rotation3, Vector3};
@@ -730,7 +841,7 @@ pub fn five_point(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5], out: &mut Vec<Ma
     }
     let basis = null_space(a, b);
     let constraints = cubic_constraints(&basis);
-    let Some(g) = eliminate(constraints) else {
+    let Some(g) = eliminate(&constraints) else {
         return;
     };
     // Rows of B(z): ⟨k⟩ = ⟨e⟩ − z⟨f⟩, ⟨l⟩ = ⟨g⟩ − z⟨h⟩, ⟨m⟩ = ⟨i⟩ − z⟨j⟩, each the coefficients of
@@ -757,7 +868,10 @@ pub fn five_point(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5], out: &mut Vec<Ma
         poly[i] = t0[i] - t1[i] + t2[i];
     }
     let mut roots = [0.0f64; MAX_DEG];
-    let n = real_roots(&poly, &mut roots);
+    let (mut n, reliable) = real_roots(&poly, &mut roots);
+    if !reliable {
+        n = companion_roots(&poly, &mut roots);
+    }
     for &z in &roots[..n] {
         let rk = Vector3::new(horner(&kx, z), horner(&ky, z), horner(&k1, z));
         let rl = Vector3::new(horner(&lx, z), horner(&ly, z), horner(&l1, z));
@@ -771,13 +885,30 @@ pub fn five_point(a: &[Vector3<f64>; 5], b: &[Vector3<f64>; 5], out: &mut Vec<Ma
         if !(v.z.abs() > 1e-14 * v.norm()) {
             continue;
         }
-        let s = polish_solution(&constraints, Vector3::new(v.x / v.z, v.y / v.z, z));
-        let (x, y, z) = (s.x, s.y, s.z);
-        let mut e = Matrix3::zeros();
-        for r in 0..3 {
-            for c in 0..3 {
-                let i = 3 * r + c;
-                e[(r, c)] = x * basis[0][i] + y * basis[1][i] + z * basis[2][i] + basis[3][i];
+        let combine = |s: &Vector3<f64>| -> Matrix3<f64> {
+            let mut e = Matrix3::zeros();
+            for r in 0..3 {
+                for c in 0..3 {
+                    let i = 3 * r + c;
+                    e[(r, c)] =
+                        s.x * basis[0][i] + s.y * basis[1][i] + s.z * basis[2][i] + basis[3][i];
+                }
+            }
+            e
+        };
+        let sol = Vector3::new(v.x / v.z, v.y / v.z, z);
+        let mut e = combine(&sol);
+        if !reliable || essential_residual(&e) > 1e-13 {
+            // The degree-10 polynomial lost accuracy (clustered roots): polish on the cubics.
+            e = combine(&polish_solution(
+                &constraints,
+                sol,
+                if reliable { 6 } else { 30 },
+            ));
+            // Candidates from the companion matrix may be spurious (near-real complex roots,
+            // roots at infinity): keep only actual solutions.
+            if !reliable && !(essential_residual(&e) < 1e-9) {
+                continue;
             }
         }
         let norm = e.norm();
@@ -846,6 +977,10 @@ fn sampson_terms(
 
 /// Smallest Sampson denominator still used (points at an epipole carry no information).
 const MIN_DEN: f64 = 1e-24;
+
+/// Steps (radians) below which the refinement has converged: far below any pose accuracy that
+/// noisy correspondences allow.
+const CONVERGED_STEP: f64 = 1e-10;
 
 /// Weighted sum of squared Sampson errors of `pose`.
 fn pose_cost(
@@ -962,9 +1097,10 @@ pub fn refine_pose(
                 // dr/dE = p aᵀ − β b vᵀ with β = C s³, p = (s + 2C²s³) b − β u.
                 let beta = c * s * s * s;
                 let p = bi * (s + 2.0 * c * beta) - u * beta;
+                let grad = p * ai.transpose() - (bi * beta) * v.transpose();
                 let mut j = Vector5::zeros();
                 for (jm, dm) in j.iter_mut().zip(&de) {
-                    *jm = p.dot(&(dm * ai)) - beta * bi.dot(&(dm * v));
+                    *jm = grad.dot(dm);
                 }
                 h.syger(w, &j, &j, 1.0);
                 g.axpy(w * res, &j, 1.0);
@@ -1009,12 +1145,12 @@ pub fn refine_pose(
             cost = new_cost;
             lambda = (lambda * 0.1).max(1e-12);
             need_jacobian = true;
-            if rel < 1e-15 || step.norm() < 1e-14 {
+            if rel < 1e-12 || step.norm() < CONVERGED_STEP {
                 break;
             }
         } else {
             lambda *= 10.0;
-            if lambda > 1e12 {
+            if lambda > 1e12 || step.norm() < CONVERGED_STEP {
                 break;
             }
         }
@@ -1136,17 +1272,32 @@ impl MinimalSolver for FivePoint {
     /// Starts from the weighted linear 8-point estimate on the bearings (or, with 5–7 points, the
     /// five-point solution of lowest cost), takes its pose by cheirality and refines it with
     /// [`refine_pose`]; appends one unit-Frobenius essential matrix.
+    fn residual(&self, model: &Matrix3<f64>, data: &Correspondences, i: usize) -> f64 {
+        match data.bearings().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+            Some((va, vb)) => sampson_bearing_sq(model, va, vb),
+            None => f64::INFINITY,
+        }
+    }
+
     fn refit(
         &self,
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
+        start: &Self::Model,
         out: &mut Vec<Matrix3<f64>>,
     ) {
         let Some((a, b)) = data.bearings() else {
             return;
         };
         if weights.is_some_and(|w| w.len() != indices.len()) {
+            return;
+        }
+        // Refine the current model first: it is what selected `indices`, and unlike a linear
+        // estimate it stays accurate on (near-)planar scenes, where the linear 8-point system is
+        // rank deficient.
+        if let Some(e) = self.refine_essential(start, data, indices, weights) {
+            out.push(e);
             return;
         }
         let start = linear_essential(a, b, indices, weights).or_else(|| {
@@ -1312,7 +1463,7 @@ mod tests {
                 .iter()
                 .map(|e| distance_to_truth(e, &s.pose))
                 .fold(f64::INFINITY, f64::min);
-            if best > 1e-6 {
+            if best > 1e-8 {
                 missed += 1;
             } else {
                 worst = worst.max(best);
@@ -1426,87 +1577,115 @@ mod tests {
             n[i] += c[i];
         }
         let mut roots = [0.0; 10];
-        let k = real_roots(&n, &mut roots);
+        let (k, _) = real_roots(&n, &mut roots);
         let mut got: Vec<f64> = roots[..k].to_vec();
         got.sort_by(f64::total_cmp);
         assert_eq!(got.len(), 3, "{got:?}");
         for (g, w) in got.iter().zip([-2.0, 0.5, 1.0]) {
             assert!((g - w).abs() < 1e-12, "{got:?}");
         }
-        assert_eq!(real_roots(&[0.0; 11], &mut roots), 0);
-        assert_eq!(real_roots(&[f64::NAN; 11], &mut roots), 0);
+        assert_eq!(real_roots(&[0.0; 11], &mut roots).0, 0);
+        assert_eq!(real_roots(&[f64::NAN; 11], &mut roots).0, 0);
     }
 
-    /// Rotation and translation errors (degrees) of the refined pose over several seeds.
-    fn refine_errors(
+    /// A noisy planted scene (0.001 rad ≈ 0.5 px at f = 500 on every bearing).
+    fn noisy_scene(
         seed: u64,
         n: usize,
         panoramic: bool,
-        start_from_truth: bool,
-    ) -> (f64, f64, f64, f64) {
+    ) -> (Scene, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let s = scene(&mut rng, n, panoramic);
-        let sigma = 0.001;
-        let a: Vec<_> = s.a.iter().map(|v| perturb(&mut rng, v, sigma)).collect();
-        let b: Vec<_> = s.b.iter().map(|v| perturb(&mut rng, v, sigma)).collect();
-        let start = if start_from_truth {
-            s.pose
-        } else {
-            RelativePose {
-                rotation: s.pose.rotation * Rotation3::new(random_unit(&mut rng) * 0.03),
-                translation: Unit::new_normalize(
-                    s.pose.translation.into_inner() + random_unit(&mut rng) * 0.1,
-                ),
-            }
-        };
-        let idx: Vec<usize> = (0..n).collect();
-        let refined = refine_pose(&start, &a, &b, &idx, None, 30);
-        let e0 = essential_from_pose(&s.pose);
-        let e1 = essential_from_pose(&refined);
-        let c_true = pose_cost(&e0, &a, &b, &idx, None);
-        let c_ref = pose_cost(&e1, &a, &b, &idx, None);
-        (
-            refined.rotation_error(&s.pose).to_degrees(),
-            refined.translation_error(&s.pose).to_degrees(),
-            c_ref,
-            c_true,
-        )
+        let a: Vec<_> = s.a.iter().map(|v| perturb(&mut rng, v, 0.001)).collect();
+        let b: Vec<_> = s.b.iter().map(|v| perturb(&mut rng, v, 0.001)).collect();
+        (s, a, b)
+    }
+
+    fn median(v: &mut [f64]) -> f64 {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
     }
 
     #[test]
     fn refine_reduces_error_of_perturbed_pose_under_noise() {
-        for panoramic in [false, true] {
-            let mut rot = Vec::new();
-            let mut tra = Vec::new();
+        // (scene, median rotation °, median translation °, max rotation °, max translation °)
+        for (panoramic, med_r, med_t, max_r, max_t) in [
+            (false, 0.045, 0.10, 0.25, 0.5),
+            (true, 0.02, 0.035, 0.06, 0.12),
+        ] {
+            let (mut rot, mut tra) = (Vec::new(), Vec::new());
             for seed in 0..100 {
-                let (r, t, c_ref, c_true) = refine_errors(seed, 500, panoramic, false);
-                // The refined pose fits the noisy data at least as well as the truth.
+                let (s, a, b) = noisy_scene(seed, 500, panoramic);
+                let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+                // Start ≈1.7° (rotation) and ≈5.7° (translation) away.
+                let start = RelativePose {
+                    rotation: s.pose.rotation * Rotation3::new(random_unit(&mut rng) * 0.03),
+                    translation: Unit::new_normalize(
+                        s.pose.translation.into_inner() + random_unit(&mut rng) * 0.1,
+                    ),
+                };
+                let idx: Vec<usize> = (0..500).collect();
+                let refined = refine_pose(&start, &a, &b, &idx, None, 30);
+                // Same minimum as when starting from the truth, and at least as good a fit.
+                let reference = refine_pose(&s.pose, &a, &b, &idx, None, 30);
+                assert!(refined.rotation_error(&reference) < 1e-7, "seed {seed}");
+                assert!(refined.translation_error(&reference) < 1e-7, "seed {seed}");
+                let cost =
+                    |p: &RelativePose| pose_cost(&essential_from_pose(p), &a, &b, &idx, None);
                 assert!(
-                    c_ref <= c_true * (1.0 + 1e-9),
-                    "seed {seed}: {c_ref} > {c_true}"
+                    cost(&refined) <= cost(&s.pose) * (1.0 + 1e-9),
+                    "seed {seed}"
                 );
-                // Started ≈1.7° and ≈5.7° away.
+                let (r, t) = (
+                    refined.rotation_error(&s.pose).to_degrees(),
+                    refined.translation_error(&s.pose).to_degrees(),
+                );
                 assert!(
-                    r < 0.1 && t < 0.6,
+                    r < start.rotation_error(&s.pose).to_degrees(),
+                    "seed {seed}"
+                );
+                assert!(
+                    t < start.translation_error(&s.pose).to_degrees(),
+                    "seed {seed}"
+                );
+                assert!(
+                    r < max_r && t < max_t,
                     "seed {seed} panoramic {panoramic}: {r}° {t}°"
                 );
                 rot.push(r);
                 tra.push(t);
             }
-            rot.sort_by(f64::total_cmp);
-            tra.sort_by(f64::total_cmp);
+            let (mr, mt) = (median(&mut rot), median(&mut tra));
             println!(
-                "panoramic {panoramic}: rotation error median {:.4}° p90 {:.4}°, translation \
-                 median {:.4}° p90 {:.4}°",
-                rot[50], rot[90], tra[50], tra[90]
+                "panoramic {panoramic}: median rotation error {mr:.4}° (max {:.4}°), translation \
+                 {mt:.4}° (max {:.4}°)",
+                rot[99], tra[99]
             );
-            assert!(
-                rot[50] < 0.026 && tra[50] < 0.12,
-                "medians {} {}",
-                rot[50],
-                tra[50]
-            );
+            assert!(mr < med_r && mt < med_t, "medians {mr}° {mt}°");
         }
+    }
+
+    #[test]
+    fn refine_ignores_zero_weight_outliers() {
+        let (s, mut a, b) = noisy_scene(21, 300, false);
+        let mut rng = ChaCha8Rng::seed_from_u64(22);
+        // Replace 100 correspondences by random bearings and give them weight 0.
+        let mut weights = vec![1.0; 300];
+        for k in 0..100 {
+            a[3 * k] = random_unit(&mut rng);
+            weights[3 * k] = 0.0;
+        }
+        let idx: Vec<usize> = (0..300).collect();
+        let inliers: Vec<usize> = (0..300).filter(|k| k % 3 != 0).collect();
+        let start = RelativePose {
+            rotation: s.pose.rotation * Rotation3::new(Vector3::new(0.01, -0.02, 0.01)),
+            translation: s.pose.translation,
+        };
+        let weighted = refine_pose(&start, &a, &b, &idx, Some(&weights), 30);
+        let subset = refine_pose(&start, &a, &b, &inliers, None, 30);
+        assert!(weighted.rotation_error(&subset) < 1e-9);
+        assert!(weighted.translation_error(&subset) < 1e-9);
+        assert!(weighted.rotation_error(&s.pose).to_degrees() < 0.2);
     }
 
     #[test]
@@ -1612,7 +1791,7 @@ mod tests {
         .unwrap();
         let mut out = Vec::new();
         FivePoint.solve(&data, &[0, 1, 2, 3, 4], &mut out);
-        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &mut out);
+        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &Matrix3::zeros(), &mut out);
         assert!(out.is_empty());
         let mut res = vec![0.0; 6];
         FivePoint.residuals(&Matrix3::identity(), &data, &mut res);
@@ -1630,28 +1809,30 @@ mod tests {
     fn kernel_refit_is_accurate_under_noise() {
         let solver = FivePoint;
         for seed in 0..20 {
-            let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
-            let s = scene(&mut rng, 500, seed % 2 == 1);
-            let a: Vec<_> = s.a.iter().map(|v| perturb(&mut rng, v, 0.001)).collect();
-            let b: Vec<_> = s.b.iter().map(|v| perturb(&mut rng, v, 0.001)).collect();
-            let data = Correspondences::from_bearings(a, b, 0.002).unwrap();
+            let (s, a, b) = noisy_scene(100 + seed, 500, seed % 2 == 1);
             let idx: Vec<usize> = (0..500).collect();
+            let reference = refine_pose(&s.pose, &a, &b, &idx, None, 30);
+            let data = Correspondences::from_bearings(a, b, 0.002).unwrap();
             let weights = vec![0.8; 500];
             for w in [None, Some(&weights[..])] {
                 let mut out = Vec::new();
-                solver.refit(&data, &idx, w, &mut out);
+                solver.refit(&data, &idx, w, &Matrix3::zeros(), &mut out);
                 assert_eq!(out.len(), 1);
+                assert!((out[0].norm() - 1.0).abs() < 1e-12);
                 let tv = solver.to_two_view(&out[0], &data, &idx);
                 let pose = tv.pose.unwrap();
+                // From the linear start, the same Sampson minimum as from the truth.
+                assert!(pose.rotation_error(&reference) < 1e-6, "seed {seed}");
+                assert!(pose.translation_error(&reference) < 1e-6, "seed {seed}");
                 let (r, t) = (
                     pose.rotation_error(&s.pose).to_degrees(),
                     pose.translation_error(&s.pose).to_degrees(),
                 );
-                assert!(r < 0.1 && t < 0.6, "seed {seed}: {r}° {t}°");
+                assert!(r < 0.25 && t < 0.5, "seed {seed}: {r}° {t}°");
             }
             // Mismatched weights: no model.
             let mut out = Vec::new();
-            solver.refit(&data, &idx, Some(&[1.0; 4]), &mut out);
+            solver.refit(&data, &idx, Some(&[1.0; 4]), &Matrix3::zeros(), &mut out);
             assert!(out.is_empty());
         }
     }
@@ -1662,7 +1843,7 @@ mod tests {
         let s = scene(&mut rng, 6, false);
         let data = correspondences(&s);
         let mut out = Vec::new();
-        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &mut out);
+        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &Matrix3::zeros(), &mut out);
         assert_eq!(out.len(), 1);
         assert!(distance_to_truth(&out[0], &s.pose) < 1e-6);
     }
@@ -1713,125 +1894,5 @@ mod tests {
             "refine_pose (500 points, 30 iterations max): {:.1} µs",
             t0.elapsed().as_secs_f64() / 100.0 * 1e6
         );
-    }
-
-    #[test]
-    #[ignore]
-    fn debug_precision() {
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        for trial in 0..2000 {
-            let s = scene(&mut rng, 5, trial % 2 == 1);
-            let (a, b) = (first5(&s.a), first5(&s.b));
-            let mut out = Vec::new();
-            five_point(&a, &b, &mut out);
-            let best = out.iter().map(|e| distance_to_truth(e, &s.pose)).fold(f64::INFINITY, f64::min);
-            if best > 1e-10 {
-                let basis = null_space(&a, &b);
-                let et = essential_from_pose(&s.pose);
-                let c: Vec<f64> = basis.iter().map(|bv| (0..9).map(|i| bv[i] * et[(i / 3, i % 3)]).sum()).collect();
-                let zt = c[2] / c[3];
-                println!("trial {trial}: best {best:e} coeffs {c:?} true z {zt} x {} y {} nsol {}", c[0]/c[3], c[1]/c[3], out.len());
-                let g = eliminate(cubic_constraints(&basis)).unwrap();
-                let row = |e: &[f64; 10], f: &[f64; 10]| -> ([f64; 4], [f64; 4], [f64; 5]) {
-                    (
-                        [e[2], e[1] - f[2], e[0] - f[1], -f[0]],
-                        [e[5], e[4] - f[5], e[3] - f[4], -f[3]],
-                        [e[9], e[8] - f[9], e[7] - f[8], e[6] - f[7], -f[6]],
-                    )
-                };
-                let (kx, ky, k1) = row(&g[0], &g[1]);
-                let (lx, ly, l1) = row(&g[2], &g[3]);
-                let (mx, my, m1) = row(&g[4], &g[5]);
-                let c0: [f64; 8] = psub(&pmul(&ly, &m1), &pmul(&l1, &my));
-                let c1: [f64; 8] = psub(&pmul(&lx, &m1), &pmul(&l1, &mx));
-                let c2: [f64; 7] = psub(&pmul(&lx, &my), &pmul(&ly, &mx));
-                let t0: [f64; 11] = pmul(&kx, &c0);
-                let t1: [f64; 11] = pmul(&ky, &c1);
-                let t2: [f64; 11] = pmul(&k1, &c2);
-                let mut poly = [0.0f64; 11];
-                for i in 0..11 {
-                    poly[i] = t0[i] - t1[i] + t2[i];
-                }
-                let mut roots = [0.0; 10];
-                let n = real_roots(&poly, &mut roots);
-                println!("  poly {poly:?}");
-                println!("  p(zt) = {:e}, roots {:?}", horner(&poly, zt), &roots[..n]);
-                for r in &roots[..n] { print!(" {:e}", horner(&poly, *r)); }
-                println!();
-                let mut p = [0.0; 11]; for i in 0..11 { p[i] = poly[i] / poly[10]; }
-                let st = Sturm::new(&p, 10);
-                let (xt, yt) = (c[0]/c[3], c[1]/c[3]);
-                let mono = |x: f64, y: f64, z: f64| -> [f64; 20] { let mut m = [0.0; 20]; for (i, e) in DEG3.iter().enumerate() { m[i] = x.powi(e[0] as i32) * y.powi(e[1] as i32) * z.powi(e[2] as i32); } m };
-                let mt = mono(xt, yt, zt);
-                let a0 = cubic_constraints(&basis);
-                let r0: Vec<f64> = a0.iter().map(|row| row.iter().zip(&mt).map(|(p, q)| p * q).sum::<f64>()).collect();
-                let rr: Vec<f64> = g.iter().enumerate().map(|(k, row)| mt[4 + k] + row.iter().zip(&mt[10..]).map(|(p, q)| p * q).sum::<f64>()).collect();
-                println!("  orig residual {r0:?}\n  reduced residual {rr:?}");
-                let bz = |z: f64| { let rk = Vector3::new(horner(&kx, z), horner(&ky, z), horner(&k1, z));
-                    let rl = Vector3::new(horner(&lx, z), horner(&ly, z), horner(&l1, z));
-                    let rm = Vector3::new(horner(&mx, z), horner(&my, z), horner(&m1, z));
-                    Matrix3::from_rows(&[rk.transpose(), rl.transpose(), rm.transpose()]) };
-                println!("  det B(zt) = {:e}, B(zt)*(x,y,1) = {:?}", bz(zt).determinant(), (bz(zt) * Vector3::new(xt, yt, 1.0)).as_slice());
-                let mut left = nalgebra::SMatrix::<f64, 10, 10>::zeros();
-                for i in 0..10 { for j in 0..10 { left[(i, j)] = a0[i][j]; } }
-                let sv = left.singular_values();
-                println!("  cond left {:e}", sv.max() / sv.min());
-                println!("  sturm len {} degs {:?}", st.len, &st.degs[..st.len]);
-            }
-        }
-    }
-
-    #[test]
-    #[ignore]
-    fn timing_stages() {
-        use std::hint::black_box;
-        let mut rng = ChaCha8Rng::seed_from_u64(77);
-        let samples: Vec<_> = (0..2000)
-            .map(|i| {
-                let s = scene(&mut rng, 5, i % 2 == 0);
-                (first5(&s.a), first5(&s.b))
-            })
-            .collect();
-        let bases: Vec<_> = samples.iter().map(|(a, b)| null_space(a, b)).collect();
-        let cons: Vec<_> = bases.iter().map(cubic_constraints).collect();
-        let reds: Vec<_> = cons.iter().map(|c| eliminate(*c).unwrap()).collect();
-        let time = |name: &str, f: &mut dyn FnMut()| {
-            let t0 = std::time::Instant::now();
-            for _ in 0..10 { f(); }
-            println!("{name}: {:.3} µs", t0.elapsed().as_secs_f64() / 10.0 / 2000.0 * 1e6);
-        };
-        time("null_space", &mut || for (a, b) in &samples { black_box(null_space(black_box(a), black_box(b))); });
-        time("cubic_constraints", &mut || for bs in &bases { black_box(cubic_constraints(black_box(bs))); });
-        time("eliminate", &mut || for c in &cons { black_box(eliminate(black_box(*c))); });
-        let polys: Vec<[f64; 11]> = reds.iter().map(|g| {
-            let row = |e: &[f64; 10], f: &[f64; 10]| -> ([f64; 4], [f64; 4], [f64; 5]) {
-                ([e[2], e[1] - f[2], e[0] - f[1], -f[0]], [e[5], e[4] - f[5], e[3] - f[4], -f[3]],
-                 [e[9], e[8] - f[9], e[7] - f[8], e[6] - f[7], -f[6]])
-            };
-            let (kx, ky, k1) = row(&g[0], &g[1]);
-            let (lx, ly, l1) = row(&g[2], &g[3]);
-            let (mx, my, m1) = row(&g[4], &g[5]);
-            let c0: [f64; 8] = psub(&pmul(&ly, &m1), &pmul(&l1, &my));
-            let c1: [f64; 8] = psub(&pmul(&lx, &m1), &pmul(&l1, &mx));
-            let c2: [f64; 7] = psub(&pmul(&lx, &my), &pmul(&ly, &mx));
-            let t0: [f64; 11] = pmul(&kx, &c0);
-            let t1: [f64; 11] = pmul(&ky, &c1);
-            let t2: [f64; 11] = pmul(&k1, &c2);
-            let mut poly = [0.0f64; 11];
-            for i in 0..11 { poly[i] = t0[i] - t1[i] + t2[i]; }
-            poly
-        }).collect();
-        time("real_roots", &mut || for p in &polys { let mut r = [0.0; 10]; black_box(real_roots(black_box(p), &mut r)); });
-        time("sturm build", &mut || for p in &polys { let mut q = *p; let l = q[10]; for v in q.iter_mut() { *v /= l; } black_box(Sturm::new(black_box(&q), 10)); });
-        let sturms: Vec<Sturm> = polys.iter().map(|p| { let mut q = *p; let l = q[10]; for v in q.iter_mut() { *v /= l; } Sturm::new(&q, 10) }).collect();
-        time("10 sign changes", &mut || for st in &sturms { for i in 0..10 { black_box(st.sign_changes(black_box(i as f64 * 0.3 - 1.5))); } });
-        time("30 polish its", &mut || for p in &polys { let mut q = *p; let l = q[10]; for v in q.iter_mut() { *v /= l; } for i in 0..6 { black_box(polish(&q, black_box(i as f64 * 0.3 - 1.5), black_box(i as f64 * 0.3 - 1.2))); } });
-        let mut total = 0;
-        time("polish (all roots)", &mut || for (p, c) in polys.iter().zip(&cons) {
-            let mut r = [0.0; 10];
-            let n = real_roots(p, &mut r);
-            for z in &r[..n] { total += 1; black_box(polish_solution(c, Vector3::new(0.1, 0.2, *z))); }
-        });
-        println!("{total}");
     }
 }

@@ -270,11 +270,19 @@ impl MinimalSolver for Homography4 {
         }
     }
 
+    fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
+        match data.pixels().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+            Some((pa, pb)) => residual::transfer_sq(model, pa, pb),
+            None => f64::INFINITY,
+        }
+    }
+
     fn refit(
         &self,
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
+        _start: &Self::Model,
         out: &mut Vec<Self::Model>,
     ) {
         let Some((a, b)) = data.pixels() else {
@@ -661,7 +669,7 @@ mod tests {
         assert!(res.iter().all(|r| *r < 1e-12), "residuals {res:?}");
         let all: Vec<usize> = (0..30).collect();
         let mut refit = Vec::new();
-        solver.refit(&data, &all, Some(&vec![0.7; 30]), &mut refit);
+        solver.refit(&data, &all, Some(&vec![0.7; 30]), &Matrix3::zeros(), &mut refit);
         assert_eq!(refit.len(), 1);
         assert!(max_transfer(&refit[0], &s.a, &s.b) < 1e-8);
         let tv = solver.to_two_view(&models[0], &data, &all);
@@ -672,8 +680,8 @@ mod tests {
         solver.solve(&data, &[0, 1, 2], &mut none);
         solver.solve(&data, &[0, 1, 2, 30], &mut none);
         solver.solve(&data, &[0, 0, 0, 0], &mut none);
-        solver.refit(&data, &[0, 1, 2, 99], None, &mut none);
-        solver.refit(&data, &all, Some(&[1.0]), &mut none);
+        solver.refit(&data, &[0, 1, 2, 99], None, &Matrix3::zeros(), &mut none);
+        solver.refit(&data, &all, Some(&[1.0]), &Matrix3::zeros(), &mut none);
         assert!(none.is_empty());
         assert!(!solver.sample_ok(&data, &[0, 1, 2, 30]));
         assert!(!solver.sample_ok(&data, &[0, 0, 1, 2]));

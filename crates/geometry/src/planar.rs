@@ -460,6 +460,7 @@ impl MinimalSolver for PlanarFourPoint {
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
+        _start: &Self::Model,
         out: &mut Vec<PlanarModel>,
     ) {
         let Some((a, b)) = data.bearings() else {
@@ -856,7 +857,7 @@ mod tests {
             );
             let all: Vec<usize> = (0..50).collect();
             let mut refits = Vec::new();
-            solver.refit(&data, &all, None, &mut refits);
+            solver.refit(&data, &all, None, m, &mut refits);
             assert_eq!(refits.len(), 1);
             let tv = solver.to_two_view(&refits[0], &data, &all);
             assert_eq!(tv.kind, ModelKind::PlanarEssential);
@@ -929,10 +930,21 @@ mod tests {
         let q = Vector3::new(-0.2, 0.5, 0.6);
         let data = Correspondences::from_bearings(vec![p; 6], vec![q; 6], 1e-3).expect("valid");
         let mut models = Vec::new();
+        let start = PlanarModel {
+            matrix: Matrix3::zeros(),
+            pose: PlanarPose {
+                yaw: 0.0,
+                heading: 0.0,
+                pose: RelativePose {
+                    rotation: Rotation3::identity(),
+                    translation: Vector3::z_axis(),
+                },
+            },
+        };
         PlanarFourPoint.solve(&data, &[0, 1, 2, 3], &mut models);
         PlanarFourPoint.solve(&data, &[0, 1, 2], &mut models);
         PlanarFourPoint.solve(&data, &[0, 1, 2, 60], &mut models);
-        PlanarFourPoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &mut models);
+        PlanarFourPoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &start, &mut models);
         assert!(models.is_empty());
     }
 }

@@ -82,14 +82,14 @@ pub fn in_front(
 /// The decomposition of `e` with the most of `indices` in front of both cameras, and that count.
 ///
 /// Ties go to the first candidate in [`decompose_essential`]'s order. `None` when `e` is not finite
-/// or no candidate has a point in front. Cost: one SVD + 4·|indices| depth solves.
+/// or zero, or no candidate has a point in front. Cost: one SVD + 4·|indices| depth solves.
 pub fn pose_from_essential(
     e: &Matrix3<f64>,
     a: &[Vector3<f64>],
     b: &[Vector3<f64>],
     indices: &[usize],
 ) -> Option<(RelativePose, usize)> {
-    if !e.iter().all(|v| v.is_finite()) {
+    if !e.iter().all(|v| v.is_finite()) || e.norm() == 0.0 {
         return None;
     }
     let mut best: Option<(RelativePose, usize)> = None;

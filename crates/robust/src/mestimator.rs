@@ -112,7 +112,7 @@ pub fn irls_huber<S: MinimalSolver>(
             break;
         }
         refits.clear();
-        solver.refit(data, &indices, Some(&weights), &mut refits);
+        solver.refit(data, &indices, Some(&weights), &model, &mut refits);
         let before = cost(&r2, c);
         let mut accepted = false;
         for m in refits.drain(..) {

@@ -221,7 +221,8 @@ fn local_optimize<S: MinimalSolver>(
             break;
         }
         refits.clear();
-        solver.refit(data, &indices, None, &mut refits);
+        let start = current.as_ref().map_or(model, |(m, _)| m);
+        solver.refit(data, &indices, None, start, &mut refits);
         let mut improved = false;
         for m in refits.drain(..) {
             let s = score_all(solver, &m, data, t2, scratch);
@@ -383,6 +384,7 @@ mod tests {
             data: &Correspondences,
             idx: &[usize],
             _w: Option<&[f64]>,
+            _start: &(f64, f64),
             out: &mut Vec<(f64, f64)>,
         ) {
             let Some((a, _)) = data.pixels() else { return };

@@ -8,7 +8,10 @@
 //! Facts about the data that the tests rely on (checked by the tests where possible):
 //! - `magsac_homogr/X_model.txt` maps **B → A** (`p_A ∝ M p_B`), not A → B as the data README says:
 //!   its inverse reproduces the GT correspondences `X_vpts.txt` to < 0.001 px, the matrix itself is
-//!   off by 150–5500 px. The test picks the direction that fits the GT points and asserts that fit.
+//!   off by 154–5450 px (0.9 px on `city`, whose motion is nearly the identity). The test asserts
+//!   this direction. Likewise the non-zero `magsac_kusvod2_fundamental/X_model.txt` matrices
+//!   satisfy `p_Aᵀ M p_B = 0`, i.e. they are Fᵀ (half of them are all zeros); the tests do not use
+//!   them.
 //! - The label column of `X_pts.txt` is not an inlier label: the rows labelled `1` are the GT
 //!   correspondences of `X_vpts.txt` appended to the tentative matches (MAGSAC's `makeInput.m`);
 //!   the tentative SIFT matches are the rows labelled `0`. The tests run the verifiers on the
@@ -18,9 +21,14 @@
 //!   of the export): Brussels = booksh, Dresden = box, Kyoto = temple2, Leuven1 = castle,
 //!   Leuven2 = corr, dino1 = graff, dino2 = head, kampa = temple1. At most one pair of each group
 //!   can own those matches; the other pair's tentative matches come from a different scene.
+//!
+//! Run with `cargo test --release -p topomap-robust --test real_data -- --nocapture` to see the
+//! measured tables.
+
+// A test reports failure by panicking.
+#![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
@@ -157,8 +165,8 @@ fn load_labelled_matches(path: &Path) -> Result<Vec<LabelledMatch>, String> {
         .into_iter()
         .map(|(line, r)| {
             let label = match r[6] {
-                l if l == 0.0 => 0,
-                l if l == 1.0 => 1,
+                0.0 => 0,
+                1.0 => 1,
                 l => {
                     return Err(format!(
                         "{}:{line}: label must be 0 or 1, found {l}",
@@ -191,7 +199,10 @@ fn load_point_pairs(path: &Path) -> Result<Vec<PointPair>, String> {
 /// `fountain_pts.txt`: a first line with the count, then rows `xA yA xB yB`.
 fn load_counted_pairs(path: &Path) -> Result<Vec<PointPair>, String> {
     let text = read_text(path)?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let Some((i0, first)) = lines.next() else {
         return Err(format!("{}: empty file", path.display()));
     };
@@ -283,7 +294,12 @@ fn png_size(path: &Path) -> Result<(u32, u32), String> {
     let mut head = [0u8; 24];
     std::fs::File::open(path)
         .and_then(|mut f| f.read_exact(&mut head))
-        .map_err(|e| format!("{}: cannot read the 24-byte PNG header: {e}", path.display()))?;
+        .map_err(|e| {
+            format!(
+                "{}: cannot read the 24-byte PNG header: {e}",
+                path.display()
+            )
+        })?;
     if head[..8] != [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A] || &head[12..16] != b"IHDR" {
         return Err(format!(
             "{}: not a PNG file (bad signature or no IHDR)",
@@ -311,7 +327,10 @@ fn pgm_size(path: &Path) -> Result<(u32, u32), String> {
         .map(|l| l.split('#').next().unwrap_or(""))
         .flat_map(str::split_whitespace);
     if tokens.next() != Some("P5") {
-        return Err(format!("{}: not a binary PGM (no P5 magic)", path.display()));
+        return Err(format!(
+            "{}: not a binary PGM (no P5 magic)",
+            path.display()
+        ));
     }
     let mut dim = || -> Result<u32, String> {
         let t = tokens
@@ -377,7 +396,12 @@ fn transfer(h: &Matrix3<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
 }
 
 fn mean_transfer(h: &Matrix3<f64>, pairs: &[PointPair]) -> f64 {
-    mean(&pairs.iter().map(|p| transfer(h, &p.a, &p.b)).collect::<Vec<_>>())
+    mean(
+        &pairs
+            .iter()
+            .map(|p| transfer(h, &p.a, &p.b))
+            .collect::<Vec<_>>(),
+    )
 }
 
 fn shifted(pairs: &[PointPair], s: f64) -> Vec<PointPair> {
@@ -412,6 +436,14 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 const SEED: u64 = 20_240_601;
+
+/// Appends a line to a `String` buffer (tests run in parallel; each prints its table in one go).
+macro_rules! outln {
+    ($out:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($out, $($arg)*);
+    }};
+}
 
 // ---------------------------------------------------------------------------------------------
 // 1. magsac_homogr: homography verifier against GT correspondences
@@ -457,7 +489,11 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
         let appended: Vec<LabelledMatch> = all.iter().copied().filter(|m| m.label == 1).collect();
         // What the label means: the label-1 rows are the GT points, appended (full precision here,
         // 6 decimals in the vpts file).
-        assert_eq!(appended.len(), vpts.len(), "{name}: label-1 rows vs GT points");
+        assert_eq!(
+            appended.len(),
+            vpts.len(),
+            "{name}: label-1 rows vs GT points"
+        );
         for (m, v) in appended.iter().zip(&vpts) {
             assert!(
                 (m.a - v.a).norm() < 1e-5 && (m.b - v.b).norm() < 1e-5,
@@ -465,7 +501,7 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
             );
         }
         // Direction of the GT model: the inverse of X_model.txt fits the GT points (< 0.001 px on
-        // every pair; the matrix itself is off by 150–5500 px), so X_model.txt maps B → A.
+        // every pair; the matrix itself is off by 0.9–5450 px), so X_model.txt maps B → A.
         let Some(model_inv) = model.try_inverse() else {
             panic!("{name}: singular GT model");
         };
@@ -480,10 +516,17 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
         let pb: Vec<Point2<f64>> = tentative.iter().map(|m| m.b).collect();
         let data = ok(Correspondences::from_pixels(pa, pb).map_err(|e| e.to_string()));
         let found = verify(verifier.as_ref(), &data, SEED, name);
-        assert_eq!(found.inliers.len(), tentative.len(), "{name}: inlier mask length");
+        assert_eq!(
+            found.inliers.len(),
+            tentative.len(),
+            "{name}: inlier mask length"
+        );
         let h = model_matrix(&found, name);
 
-        let gt_err: Vec<f64> = tentative.iter().map(|m| transfer(&h_gt, &m.a, &m.b)).collect();
+        let gt_err: Vec<f64> = tentative
+            .iter()
+            .map(|m| transfer(&h_gt, &m.a, &m.b))
+            .collect();
         let n_inl = found.n_inliers();
         let tp = (0..tentative.len())
             .filter(|&i| found.inliers[i] && gt_err[i] <= 8.0)
@@ -494,7 +537,10 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
         pooled_inl += n_inl;
         pooled_rec_tp += rec_tp;
         pooled_rec_n += close.len();
-        let (oa, ob): (Vec<_>, Vec<_>) = close.iter().map(|&i| (tentative[i].a, tentative[i].b)).unzip();
+        let (oa, ob): (Vec<_>, Vec<_>) = close
+            .iter()
+            .map(|&i| (tentative[i].a, tentative[i].b))
+            .unzip();
         let oracle = topomap_geometry::homography::homography_dlt(&oa, &ob, None)
             .map_or(f64::NAN, |h| mean_transfer(&h, &vpts));
         rows.push(HomogrRow {
@@ -511,14 +557,34 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
         });
     }
 
-    println!(
+    let mut out = String::new();
+    outln!(
+        out,
         "{:<14} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6}  outcome",
-        "pair", "n", "inl", "GT err", "GT-1 err", "identity", "oracle", "prec", "recall"
+        "pair",
+        "n",
+        "inl",
+        "GT err",
+        "GT-1 err",
+        "identity",
+        "oracle",
+        "prec",
+        "recall"
     );
     for r in &rows {
-        println!(
+        outln!(
+            out,
             "{:<14} {:>4} {:>4} {:>8.3} {:>8.3} {:>8.1} {:>8.3} {:>6.3} {:>6.3}  {:?}",
-            r.name, r.n, r.inliers, r.err, r.err_shifted, r.identity, r.oracle, r.precision, r.recall, r.outcome
+            r.name,
+            r.n,
+            r.inliers,
+            r.err,
+            r.err_shifted,
+            r.identity,
+            r.oracle,
+            r.precision,
+            r.recall,
+            r.outcome
         );
     }
     let errs: Vec<f64> = rows.iter().map(|r| r.err).collect();
@@ -526,11 +592,13 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
     let pooled_recall = pooled_rec_tp as f64 / pooled_rec_n.max(1) as f64;
     let shift_worse = rows.iter().filter(|r| r.err_shifted > r.err).count();
     let shift_better = rows.iter().filter(|r| r.err_shifted < r.err).count();
-    println!(
+    outln!(
+        out,
         "median GT error over pairs {:.3} px; pooled precision {pooled_precision:.4}, recall {pooled_recall:.4}; \
          shifting the GT points by −1 px is worse on {shift_worse} pairs, better on {shift_better}",
         median(&errs)
     );
+    print!("{out}");
 
     // Bounds. Measured with SEED and, to keep them independent of the sampling details, with seeds
     // 1..=30: the error floor (oracle) is 0.5–3.6 px because the tentative matches themselves
@@ -552,25 +620,51 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
         "only {within} of {} pairs have a mean GT error ≤ {PAIR_BOUND_PX} px",
         rows.len()
     );
-    assert!(median(&errs) <= MEDIAN_BOUND_PX, "median GT error {} px", median(&errs));
+    assert!(
+        median(&errs) <= MEDIAN_BOUND_PX,
+        "median GT error {} px",
+        median(&errs)
+    );
     // The bound is meaningful: the identity fails it on every pair but `city`, whose true motion is
     // itself nearly the identity (0.5 px); the identity's smallest error elsewhere is 58 px.
     for r in rows.iter().filter(|r| r.name != "city") {
-        assert!(r.identity > 4.0 * PAIR_BOUND_PX, "{}: identity error only {} px", r.name, r.identity);
+        assert!(
+            r.identity > 4.0 * PAIR_BOUND_PX,
+            "{}: identity error only {} px",
+            r.name,
+            r.identity
+        );
     }
     // Inlier mask against inlier labels derived from the GT homography (the file's labels are not
     // inlier labels). Precision: at SEED every pair ≥ 0.917; over 30 seeds at most one pair per seed
     // below 0.9 and the pooled precision ≥ 0.985. Recall of the matches within 3 px of the GT: at
     // most 3 pairs per seed below 0.9.
-    let low_precision: Vec<&str> = rows.iter().filter(|r| r.precision < 0.9).map(|r| r.name.as_str()).collect();
-    assert!(low_precision.len() <= 1, "precision < 0.9 on {low_precision:?}");
-    assert!(pooled_precision >= 0.97, "pooled precision {pooled_precision}");
-    let low_recall: Vec<&str> = rows.iter().filter(|r| r.recall < 0.9).map(|r| r.name.as_str()).collect();
+    let low_precision: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.precision < 0.9)
+        .map(|r| r.name.as_str())
+        .collect();
+    assert!(
+        low_precision.len() <= 1,
+        "precision < 0.9 on {low_precision:?}"
+    );
+    assert!(
+        pooled_precision >= 0.97,
+        "pooled precision {pooled_precision}"
+    );
+    let low_recall: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.recall < 0.9)
+        .map(|r| r.name.as_str())
+        .collect();
     assert!(low_recall.len() <= 3, "recall < 0.9 on {low_recall:?}");
     assert!(pooled_recall >= 0.95, "pooled recall {pooled_recall}");
     // Pixel convention: the GT points as given fit the estimates better than shifted by −1 px on
-    // most pairs (11 vs 3 at SEED), i.e. they use the tentative matches' convention.
-    assert!(shift_worse > shift_better, "GT points look 1-based ({shift_better} pairs better shifted)");
+    // most pairs (13 vs 3 at SEED), i.e. they use the tentative matches' convention.
+    assert!(
+        shift_worse > shift_better,
+        "GT points look 1-based ({shift_better} pairs better shifted)"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -612,8 +706,14 @@ fn synthetic_homography_data(
         })
         .collect();
     for _ in 0..clean.len() {
-        let a = Point2::new(rng.random_range(0.0..wa - 1.0), rng.random_range(0.0..ha - 1.0));
-        let b = Point2::new(rng.random_range(0.0..wb - 1.0), rng.random_range(0.0..hb - 1.0));
+        let a = Point2::new(
+            rng.random_range(0.0..wa - 1.0),
+            rng.random_range(0.0..ha - 1.0),
+        );
+        let b = Point2::new(
+            rng.random_range(0.0..wb - 1.0),
+            rng.random_range(0.0..hb - 1.0),
+        );
         items.push((a, b, false));
     }
     items.shuffle(&mut rng);
@@ -638,7 +738,12 @@ fn check_synthetic_homography(
     assert_eq!(found.outcome, Outcome::Verified, "{name}");
     let h = model_matrix(&found, name);
     let err = mean_transfer(&h, &clean);
-    let tp = found.inliers.iter().zip(&truth).filter(|(f, t)| **f && **t).count();
+    let tp = found
+        .inliers
+        .iter()
+        .zip(&truth)
+        .filter(|(f, t)| **f && **t)
+        .count();
     let precision = tp as f64 / found.n_inliers().max(1) as f64;
     let recall = tp as f64 / truth.iter().filter(|t| **t).count().max(1) as f64;
     let identity = mean_transfer(&Matrix3::identity(), &clean);
@@ -651,7 +756,9 @@ fn homography_graf1_to_graf3() {
     let Some(root) = data_dir(test) else {
         return;
     };
-    let mut cases: Vec<(String, Matrix3<f64>, (u32, u32), (u32, u32))> = Vec::new();
+    // (name, GT homography A → B, size of A, size of B)
+    type Case = (String, Matrix3<f64>, (u32, u32), (u32, u32));
+    let mut cases: Vec<Case> = Vec::new();
     let graf = root.join("opencv_samples_pairs");
     if graf.is_dir() {
         let h = ok(load_opencv_matrix3(&graf.join("H1to3p.xml")));
@@ -676,11 +783,26 @@ fn homography_graf1_to_graf3() {
     // Bound: mean symmetric transfer error on the noise-free grid ≤ 0.5 px, tighter than the 1 px
     // asked for: with 0.5 px noise on ~390 inliers the measured error is 0.08–0.10 px. The
     // identity is off by 77–307 px (asserted > 10 px, so the bound is meaningful).
-    println!("{:<12} {:>9} {:>9} {:>5} {:>8} {:>7} {:>7} {:>9}", "case", "A size", "B size", "grid", "err px", "prec", "recall", "identity");
+    let mut out = String::new();
+    outln!(
+        out,
+        "{:<12} {:>9} {:>9} {:>5} {:>8} {:>7} {:>7} {:>9}",
+        "case",
+        "A size",
+        "B size",
+        "grid",
+        "err px",
+        "prec",
+        "recall",
+        "identity"
+    );
+    let mut results = Vec::new();
     for (i, (name, h_gt, sa, sb)) in cases.iter().enumerate() {
         let (err, precision, recall, n, identity) =
             check_synthetic_homography(name, h_gt, *sa, *sb, SEED + i as u64);
-        println!(
+        results.push((name, err, precision, recall, n, identity));
+        outln!(
+            out,
             "{:<12} {:>9} {:>9} {:>5} {:>8.3} {:>7.3} {:>7.3} {:>9.1}",
             name,
             format!("{}×{}", sa.0, sa.1),
@@ -691,12 +813,21 @@ fn homography_graf1_to_graf3() {
             recall,
             identity
         );
+    }
+    print!("{out}");
+    for (name, err, precision, recall, n, identity) in results {
         assert!(n >= 100, "{name}: only {n} grid points map inside B");
         assert!(err <= 0.5, "{name}: mean transfer error {err} px");
-        assert!(identity > 10.0, "{name}: the identity is within {identity} px: bound meaningless");
+        assert!(
+            identity > 10.0,
+            "{name}: the identity is within {identity} px: bound meaningless"
+        );
         // 0.5 px noise against a 6 px threshold: every inlier kept; a uniform outlier falls in the
         // 6 px band with probability ~1e-4.
-        assert!(precision >= 0.98 && recall >= 0.98, "{name}: precision {precision}, recall {recall}");
+        assert!(
+            precision >= 0.98 && recall >= 0.98,
+            "{name}: precision {precision}, recall {recall}"
+        );
     }
 }
 
@@ -726,12 +857,13 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
         return;
     };
     let verifier = ok(topomap_robust::verifier_by_name("eight-point").map_err(|e| e.to_string()));
+    let mut out = String::new();
     // Pairs with GT points (`stairs` has tentative matches only) and their tentative matches.
     let mut pairs: Vec<(String, Vec<LabelledMatch>, Vec<PointPair>)> = Vec::new();
     for name in ok(pair_names(&dir)) {
         let vpath = dir.join(format!("{name}_vpts.txt"));
         if !vpath.exists() {
-            println!("{name}: no GT points, not evaluated");
+            outln!(out, "{name}: no GT points, not evaluated");
             continue;
         }
         let all = ok(load_labelled_matches(&dir.join(format!("{name}_pts.txt"))));
@@ -739,7 +871,11 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
         let tentative: Vec<LabelledMatch> = all.into_iter().filter(|m| m.label == 0).collect();
         pairs.push((name, tentative, vpts));
     }
-    assert_eq!(pairs.len(), 24, "expected the 24 kusvod2 pairs with GT points");
+    assert_eq!(
+        pairs.len(),
+        24,
+        "expected the 24 kusvod2 pairs with GT points"
+    );
     // Pairs sharing one tentative-match file (exact equality): those matches belong to one pair
     // of the group at most.
     let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
@@ -753,10 +889,18 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
         let (pa, pb): (Vec<_>, Vec<_>) = tentative.iter().map(|m| (m.a, m.b)).unzip();
         let data = ok(Correspondences::from_pixels(pa, pb).map_err(|e| e.to_string()));
         let found = verify(verifier.as_ref(), &data, SEED, name);
-        assert_eq!(found.inliers.len(), tentative.len(), "{name}: inlier mask length");
+        assert_eq!(
+            found.inliers.len(),
+            tentative.len(),
+            "{name}: inlier mask length"
+        );
         let f = model_matrix(&found, name);
         let sampson = |pts: &[PointPair]| -> f64 {
-            median(&pts.iter().map(|p| sampson_pixel_sq(&f, &p.a, &p.b).sqrt()).collect::<Vec<_>>())
+            median(
+                &pts.iter()
+                    .map(|p| sampson_pixel_sq(&f, &p.a, &p.b).sqrt())
+                    .collect::<Vec<_>>(),
+            )
         };
         let shares_with = groups
             .values()
@@ -781,12 +925,20 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
     // seeds 1..=30, 12–16 pairs (27 of 30 seeds ≥ 13) are within 2 px; pairs with borrowed
     // matches never (≥ 8.06 px).
     const BOUND_PX: f64 = 2.0;
-    println!(
+    outln!(
+        out,
         "{:<10} {:>4} {:>4} {:>3} {:>9} {:>9}  {:<9} shares matches with",
-        "pair", "n", "inl", "GT", "median", "median-1", "outcome"
+        "pair",
+        "n",
+        "inl",
+        "GT",
+        "median",
+        "median-1",
+        "outcome"
     );
     for r in &rows {
-        println!(
+        outln!(
+            out,
             "{:<10} {:>4} {:>4} {:>3} {:>9.3} {:>9.3}  {:<9} {}",
             r.name,
             r.n,
@@ -800,9 +952,15 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
     }
     let within = |n: &String| rows.iter().any(|r| &r.name == n && r.median <= BOUND_PX);
     let passing = rows.iter().filter(|r| r.median <= BOUND_PX).count();
-    let verified = rows.iter().filter(|r| r.outcome == Outcome::Verified).count();
-    let planar: Vec<&str> =
-        rows.iter().filter(|r| r.outcome == Outcome::Planar).map(|r| r.name.as_str()).collect();
+    let verified = rows
+        .iter()
+        .filter(|r| r.outcome == Outcome::Verified)
+        .count();
+    let planar: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.outcome == Outcome::Planar)
+        .map(|r| r.name.as_str())
+        .collect();
     // One value per distinct tentative set: its best pair (the owner, if any).
     let best_per_set: Vec<f64> = groups
         .values()
@@ -813,13 +971,15 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
                 .fold(f64::INFINITY, f64::min)
         })
         .collect();
-    println!(
+    outln!(
+        out,
         "{passing} of {} pairs within {BOUND_PX} px; {} distinct tentative sets, median of their best \
          pair {:.3} px; outcomes: {verified} Verified, Planar {planar:?}",
         rows.len(),
         groups.len(),
         median(&best_per_set)
     );
+    print!("{out}");
 
     for r in &rows {
         assert!(
@@ -832,7 +992,10 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
     // A model fitted to one scene's matches does not explain another scene's GT points.
     for g in groups.values().filter(|g| g.len() > 1) {
         let fitting: Vec<&String> = g.iter().filter(|n| within(n)).collect();
-        assert!(fitting.len() <= 1, "one tentative set fits the GT points of {fitting:?}");
+        assert!(
+            fitting.len() <= 1,
+            "one tentative set fits the GT points of {fitting:?}"
+        );
     }
     // A large majority of the distinct tentative sets (16 here; 24 if the data gets fixed) give a
     // model within the bound on their pair: at least all but 3 (15 of 16 at SEED).
@@ -842,5 +1005,368 @@ fn fundamental_on_kusvod2_gt_correspondences_have_low_sampson_error() {
         groups.len()
     );
     // Typical accuracy: the median over the distinct sets is sub-pixel (0.47 px at SEED).
-    assert!(median(&best_per_set) <= 1.0, "median over sets {} px", median(&best_per_set));
+    assert!(
+        median(&best_per_set) <= 1.0,
+        "median over sets {} px",
+        median(&best_per_set)
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4. fountain-P11: calibrated relative pose, five-point against eight-point-essential
+// ---------------------------------------------------------------------------------------------
+
+/// A pinhole camera from a 3×3 intrinsic matrix (normalized so `K[2][2] = 1`; the skew term,
+/// ~1e-6 of fx on fountain, is dropped: the camera model has none).
+fn pinhole_from_k(
+    path: &Path,
+    k: &Matrix3<f64>,
+    width: u32,
+    height: u32,
+) -> Result<Pinhole, String> {
+    let s = k[(2, 2)];
+    if !(s.is_finite() && s != 0.0) || k[(2, 0)] != 0.0 || k[(2, 1)] != 0.0 || k[(1, 0)] != 0.0 {
+        return Err(format!(
+            "{}: not an upper-triangular intrinsic matrix",
+            path.display()
+        ));
+    }
+    let k = k / s;
+    if k[(0, 1)].abs() > 1e-3 * k[(0, 0)].abs() {
+        return Err(format!(
+            "{}: skew {} is not negligible",
+            path.display(),
+            k[(0, 1)]
+        ));
+    }
+    Pinhole::new(PinholeParams {
+        width,
+        height,
+        fx: k[(0, 0)],
+        fy: k[(1, 1)],
+        cx: k[(0, 2)],
+        cy: k[(1, 2)],
+        ..Default::default()
+    })
+    .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Closest approach of the optical axes (+z) of A and of B (`pose` maps A to B): the depths along
+/// A's and B's axes, or `None` when the axes are parallel.
+fn axes_convergence(pose: &topomap_traits::RelativePose) -> Option<(f64, f64)> {
+    // In A's frame: A's axis x = s·z, B's axis x = C + u·d with d = Rᵀ z.
+    let c = pose.direction_to_other();
+    let d = pose.rotation.inverse() * Vector3::z();
+    let z = Vector3::z();
+    let (zz, zd, dd) = (1.0, z.dot(&d), d.dot(&d));
+    let den = zz * dd - zd * zd;
+    if den.abs() < 1e-12 {
+        return None;
+    }
+    let (zc, dc) = (z.dot(&c), d.dot(&c));
+    let s = (zc * dd - zd * dc) / den;
+    let u = (zd * zc - zz * dc) / den;
+    Some((s, u))
+}
+
+#[test]
+fn relative_pose_on_fountain() {
+    let test = "relative_pose_on_fountain";
+    let Some(dir) = data_subdir(test, "magsac_essential_fountain") else {
+        return;
+    };
+    // fountain-P11 images are 3072×2048 (the JPEG's size; it only bounds the camera's image).
+    let (w, h) = (3072, 2048);
+    let load_camera = |file: &str| -> (Matrix3<f64>, Pinhole) {
+        let path = dir.join(file);
+        let k = ok(load_matrix3(&path));
+        let cam = ok(pinhole_from_k(&path, &k, w, h));
+        (k / k[(2, 2)], cam)
+    };
+    let (k_a, cam_a) = load_camera("fountain1.K");
+    let (k_b, cam_b) = load_camera("fountain2.K");
+    let pairs = ok(load_counted_pairs(&dir.join("fountain_pts.txt")));
+    let (pa, pb): (Vec<_>, Vec<_>) = pairs.iter().map(|p| (p.a, p.b)).unzip();
+    let data = ok(Correspondences::from_cameras(&cam_a, &cam_b, pa, pb).map_err(|e| e.to_string()));
+    let n = data.len();
+
+    let mut out = String::new();
+    outln!(
+        out,
+        "{:<22} {:<9} {:>4} {:>6} {:>7} {:>24} {:>8} {:>8}",
+        "verifier",
+        "outcome",
+        "inl",
+        "ratio",
+        "angle°",
+        "C = −Rᵀt (A's frame)",
+        "heading°",
+        "yaw°"
+    );
+    let mut report =
+        |name: &str, outcome: Outcome, inl: usize, pose: &topomap_traits::RelativePose| {
+            let c = pose.direction_to_other();
+            outln!(
+                out,
+                "{:<22} {:<9} {:>4} {:>6.3} {:>7.3} {:>24} {:>8.2} {:>8.2}",
+                name,
+                format!("{outcome:?}"),
+                inl,
+                inl as f64 / n as f64,
+                pose.rotation.angle().to_degrees(),
+                format!("({:+.4}, {:+.4}, {:+.4})", c.x, c.y, c.z),
+                pose.ground_heading().to_degrees(),
+                pose.ground_yaw().to_degrees()
+            );
+        };
+    let mut results = Vec::new();
+    for name in ["five-point", "eight-point-essential"] {
+        let v = ok(topomap_robust::verifier_by_name(name).map_err(|e| e.to_string()));
+        let found = verify(v.as_ref(), &data, SEED, name);
+        assert_eq!(found.inliers.len(), n, "{name}: inlier mask length");
+        let Some(pose) = found.model.as_ref().and_then(|m| m.pose) else {
+            panic!("{name}: no pose (outcome {:?})", found.outcome);
+        };
+        report(name, found.outcome, found.n_inliers(), &pose);
+        results.push((found.outcome, found.n_inliers() as f64 / n as f64, pose));
+    }
+    // An independent path (0.13° and 0.27° from five-point at SEED): the fundamental matrix on
+    // pixels, E = K_Bᵀ F K_A, cheirality on the F inliers.
+    let found_f = verify(&topomap_robust::eight_point(), &data, SEED, "eight-point");
+    let f = model_matrix(&found_f, "eight-point");
+    let e_from_f = k_b.transpose() * f * k_a;
+    let f_inliers: Vec<usize> = (0..n).filter(|&i| found_f.inliers[i]).collect();
+    let Some((ba, bb)) = data.bearings() else {
+        panic!("fountain: no bearings");
+    };
+    let Some((pose_f, _)) =
+        topomap_geometry::pose::pose_from_essential(&e_from_f, ba, bb, &f_inliers)
+    else {
+        panic!("fountain: no pose from K_Bᵀ F K_A");
+    };
+    report(
+        "eight-point F → KᵀFK",
+        found_f.outcome,
+        found_f.n_inliers(),
+        &pose_f,
+    );
+
+    let (outcome5, ratio5, pose5) = results[0];
+    let (outcome8, ratio8, pose8) = results[1];
+    let rot = pose5.rotation_error(&pose8).to_degrees();
+    let trans = pose5.translation_error(&pose8).to_degrees();
+    let rot_f = pose5.rotation_error(&pose_f).to_degrees();
+    let trans_f = pose5.translation_error(&pose_f).to_degrees();
+    let axes = axes_convergence(&pose5);
+    outln!(
+        out,
+        "five-point vs eight-point-essential: rotation {rot:.3}°, translation {trans:.3}°; \
+         vs F: rotation {rot_f:.3}°, translation {trans_f:.3}°; optical axes meet at depths {axes:?}"
+    );
+    print!("{out}");
+
+    // No GT pose in the folder: consistency. Measured at SEED and over seeds 1..=10:
+    // five-point 207–216 inliers of 270 (ratio 0.767–0.800); eight-point-essential 91–214 (ratio
+    // 0.337–0.793: its linear refit on unnormalized narrow-field bearings is the weak link);
+    // rotations agree to 0.11–1.15° (0.42° at SEED), translations to 0.13–0.70° (0.52° at SEED).
+    assert_eq!(outcome5, Outcome::Verified, "five-point outcome");
+    assert_eq!(outcome8, Outcome::Verified, "eight-point-essential outcome");
+    assert!(ratio5 >= 0.75, "five-point inlier ratio {ratio5}");
+    assert!(ratio8 >= 0.3, "eight-point-essential inlier ratio {ratio8}");
+    assert!(rot <= 1.0, "rotations differ by {rot}°");
+    assert!(trans <= 1.5, "translations differ by {trans}°");
+    assert!(
+        rot_f <= 1.0 && trans_f <= 1.5,
+        "pose from F differs: {rot_f}°, {trans_f}°"
+    );
+    // The motion itself: B stands to A's left and somewhat ahead (C_x < 0), the cameras turn right
+    // (yaw < 0) about the vertical (the rotation axis is within 10° of ±y), and the optical axes
+    // converge in front of both cameras: the photographer walks around the fountain looking at it.
+    let c = pose5.direction_to_other();
+    assert!(c.x < -0.8 && c.y.abs() < 0.15, "direction to B {c:?}");
+    assert!(pose5.ground_yaw() < 0.0, "yaw {}", pose5.ground_yaw());
+    let axis_y = pose5.rotation.axis().map_or(0.0, |a| a.y.abs());
+    assert!(
+        axis_y > 10f64.to_radians().cos(),
+        "rotation axis |y| = {axis_y}"
+    );
+    assert!(
+        axes.is_some_and(|(s, u)| s > 0.0 && u > 0.0),
+        "optical axes {axes:?}"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// 5. Loaders: bad files are errors naming the file and line, never panics
+// ---------------------------------------------------------------------------------------------
+
+/// A scratch directory unique to this process, removed on drop.
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new() -> Scratch {
+        let dir = std::env::temp_dir().join(format!("topomap_real_data_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        Scratch(dir)
+    }
+
+    fn file(&self, name: &str, contents: &[u8]) -> PathBuf {
+        let path = self.0.join(name);
+        std::fs::write(&path, contents).unwrap();
+        path
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Asserts that `r` is an error mentioning every string of `needles`.
+fn assert_err<T: std::fmt::Debug>(r: Result<T, String>, needles: &[&str]) {
+    match r {
+        Ok(v) => panic!("expected an error mentioning {needles:?}, got Ok({v:?})"),
+        Err(e) => {
+            for n in needles {
+                assert!(e.contains(n), "error {e:?} does not mention {n:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn loaders_report_bad_files_with_file_and_line() {
+    let s = Scratch::new();
+    // X_pts.txt
+    let good = "1 2 1 3 4 1 0\n\n10 20 2 30 40 2 1\n";
+    let pts = load_labelled_matches(&s.file("good_pts.txt", good.as_bytes())).unwrap();
+    assert_eq!(pts.len(), 2);
+    assert_eq!(pts[1].a, Point2::new(5.0, 10.0));
+    assert_eq!(pts[1].label, 1);
+    let bad_pts: [(&str, &str, &str); 6] = [
+        ("short_pts.txt", "1 2 1 3 4 1 0\n1 2 3\n", ":2:"),
+        ("word_pts.txt", "1 2 1 3 4 1 0\n\n1 2 x 3 4 1 0\n", ":3:"),
+        ("nan_pts.txt", "1 2 1 NaN 4 1 0\n", ":1:"),
+        ("inf_pts.txt", "1 2 1 inf 4 1 0\n", "non-finite"),
+        ("label_pts.txt", "1 2 1 3 4 1 2\n", "label"),
+        ("weight_pts.txt", "1 2 0 3 4 1 0\n", "weight is zero"),
+    ];
+    for (name, text, what) in bad_pts {
+        let path = s.file(name, text.as_bytes());
+        assert_err(load_labelled_matches(&path), &[name, what]);
+    }
+    assert_err(
+        load_labelled_matches(&s.0.join("missing_pts.txt")),
+        &["missing_pts.txt"],
+    );
+    // Invalid UTF-8 is an error, not a panic.
+    assert_err(
+        load_labelled_matches(&s.file("binary_pts.txt", &[0xff, 0xfe, 0x00])),
+        &["binary_pts.txt"],
+    );
+
+    // X_vpts.txt
+    let vpts = "# header\n1 2 1 3 4 1\n";
+    assert_eq!(
+        load_point_pairs(&s.file("good_vpts.txt", vpts.as_bytes()))
+            .unwrap()
+            .len(),
+        1
+    );
+    assert_err(
+        load_point_pairs(&s.file("bad_vpts.txt", b"# h\n1 2 1 3 4 1 0\n")),
+        &["bad_vpts.txt:2:", "expected 6"],
+    );
+
+    // 3×3 text matrices
+    let m = load_matrix3(&s.file("good.K", b"1 0 2\n0 3 4\n0 0 1")).unwrap();
+    assert_eq!(m[(1, 2)], 4.0);
+    assert_err(
+        load_matrix3(&s.file("eight.K", b"1 0 2\n0 3 4\n0 0")),
+        &["eight.K", "found 8"],
+    );
+    assert_err(
+        load_matrix3(&s.file("word.K", b"1 0 2\n0 3 4\n0 zero 1")),
+        &["word.K:3:"],
+    );
+
+    // fountain_pts.txt
+    let fp = "2\n1 2 3 4\n5 6 7 8\n";
+    assert_eq!(
+        load_counted_pairs(&s.file("good_fp.txt", fp.as_bytes())).unwrap()[1].b,
+        Point2::new(7.0, 8.0)
+    );
+    assert_err(
+        load_counted_pairs(&s.file("count_fp.txt", b"3\n1 2 3 4\n")),
+        &["count_fp.txt", "header says 3"],
+    );
+    assert_err(
+        load_counted_pairs(&s.file("head_fp.txt", b"two\n1 2 3 4\n")),
+        &["head_fp.txt:1:"],
+    );
+    assert_err(
+        load_counted_pairs(&s.file("row_fp.txt", b"2\n1 2 3 4\n5 6 7\n")),
+        &["row_fp.txt:3:", "expected 4"],
+    );
+    assert_err(
+        load_counted_pairs(&s.file("empty_fp.txt", b"")),
+        &["empty_fp.txt", "empty"],
+    );
+
+    // OpenCV FileStorage XML
+    let xml = "<?xml version=\"1.0\"?>\n<opencv_storage>\n<H type_id=\"opencv-matrix\">\n<rows>3</rows>\n<cols>3</cols>\n<dt>d</dt>\n<data>\n 1 0 0\n 0 1 0\n 0 0 1 </data></H>\n</opencv_storage>\n";
+    assert_eq!(
+        load_opencv_matrix3(&s.file("good.xml", xml.as_bytes())).unwrap(),
+        Matrix3::identity()
+    );
+    assert_err(
+        load_opencv_matrix3(&s.file("nodata.xml", xml.replace("<data>", "<dat>").as_bytes())),
+        &["nodata.xml", "<data>"],
+    );
+    assert_err(
+        load_opencv_matrix3(&s.file("rows.xml", xml.replace("<rows>3", "<rows>4").as_bytes())),
+        &["rows.xml:4:"],
+    );
+    assert_err(
+        load_opencv_matrix3(&s.file("word.xml", xml.replace(" 0 1 0", " 0 one 0").as_bytes())),
+        &["word.xml:9:"],
+    );
+    assert_err(
+        load_opencv_matrix3(&s.file("short.xml", xml.replace(" 0 0 1 ", " 0 0 ").as_bytes())),
+        &["short.xml:7:", "8 numbers"],
+    );
+
+    // PNG and PGM headers
+    let mut png = vec![0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A, 0, 0, 0, 13];
+    png.extend_from_slice(b"IHDR");
+    png.extend_from_slice(&800u32.to_be_bytes());
+    png.extend_from_slice(&640u32.to_be_bytes());
+    assert_eq!(png_size(&s.file("good.png", &png)).unwrap(), (800, 640));
+    assert_err(
+        png_size(&s.file("short.png", &png[..20])),
+        &["short.png", "header"],
+    );
+    let mut not_png = png.clone();
+    not_png[1] = b'J';
+    assert_err(
+        png_size(&s.file("jpeg.png", &not_png)),
+        &["jpeg.png", "not a PNG"],
+    );
+    assert_eq!(
+        pgm_size(&s.file("good.pgm", b"P5\n# c\n850 680\n255\n")).unwrap(),
+        (850, 680)
+    );
+    assert_err(
+        pgm_size(&s.file("p2.pgm", b"P2\n850 680\n255\n")),
+        &["p2.pgm", "P5"],
+    );
+    assert_err(
+        pgm_size(&s.file("trunc.pgm", b"P5\n850")),
+        &["trunc.pgm", "ends early"],
+    );
+    assert_err(
+        pgm_size(&s.file("zero.pgm", b"P5 0 680 255\n")),
+        &["zero.pgm", "dimension"],
+    );
 }
