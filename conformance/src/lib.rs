@@ -12,6 +12,8 @@
 //! - [`verifier`]: the [`Verifier`](topomap_traits::Verifier) suite,
 //!   [`VerifierBounds`](verifier::VerifierBounds) and [`verifier_conformance!`].
 //! - [`camera`]: the [`CameraModel`](topomap_traits::CameraModel) suite.
+//! - [`solver`]: the [`MinimalSolver`](topomap_traits::MinimalSolver) kernel suite and
+//!   [`solver_conformance!`].
 //!
 //! ## Using it for your verifier
 //!
@@ -39,6 +41,7 @@ pub use topomap_traits;
 
 pub mod camera;
 pub mod scene;
+pub mod solver;
 pub mod verifier;
 
 /// Proptest cases per property when `PROPTEST_CASES` is not set.

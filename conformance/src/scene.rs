@@ -35,7 +35,13 @@ use rand_chacha::ChaCha8Rng;
 use topomap_traits::{CameraModel, Correspondences, Error, RelativePose, Result};
 
 /// Outliers are drawn again until they lie farther than this from the planted model, pixels
-/// (Sampson distance to the epipolar geometry, or transfer distance for a pure rotation).
+/// (Sampson distance to the epipolar geometry with the clean A pixel, or transfer distance for a
+/// pure rotation).
+///
+/// 10 px rather than a bare 5 px: with outliers allowed at 5–10 px, a model a fraction of a pixel
+/// off the planted one can take in a near-miss outlier at a lower robust cost, so a correct verifier
+/// would fail noise-free exact recovery on some seeds (measured with the suite's reference
+/// verifiers: 1 seed in ~6 for F and E).
 pub const OUTLIER_MIN_DISTANCE_PX: f64 = 10.0;
 
 /// Length of the baseline of the pinhole scenes, metres (points lie at depths 2–10 m).
@@ -192,7 +198,7 @@ impl CameraModel for SyntheticPanorama {
             return None;
         }
         let h = direction.x.hypot(direction.z);
-        if !(h > 0.0) {
+        if h.is_nan() || h <= 0.0 {
             return None;
         }
         let w = f64::from(self.width);
@@ -586,7 +592,7 @@ fn draw_point(
             let depth = match motion.plane {
                 Some((n, d)) => {
                     let s = n.dot(&ray);
-                    if !(s > 1e-3) {
+                    if s.is_nan() || s <= 1e-3 {
                         return None;
                     }
                     d / s
@@ -727,6 +733,9 @@ fn random_pixel(camera: &SyntheticCamera, rng: &mut ChaCha8Rng) -> Point2<f64> {
     )
 }
 
+/// A 3-D point in A's frame with its clean pixels in A and B.
+type Visible = (Point3<f64>, Point2<f64>, Point2<f64>);
+
 /// Generates the scene of `params` from `seed` (deterministic: ChaCha8).
 ///
 /// Steps: draw the motion of the kind; draw 3-D points until `n` are seen inside both images
@@ -749,7 +758,7 @@ pub fn generate(params: &SceneParams, seed: u64) -> Scene {
     let n = params.n;
 
     // Motion and points visible in both views.
-    let mut best: Option<(Motion, Vec<(Point3<f64>, Point2<f64>, Point2<f64>)>)> = None;
+    let mut best: Option<(Motion, Vec<Visible>)> = None;
     for _ in 0..50 {
         let motion = draw_motion(kind, &mut rng);
         let mut pts = Vec::with_capacity(n);
@@ -1022,9 +1031,7 @@ pub fn collinear_in_a(scene: &Scene, seed: u64) -> Correspondences {
                 let r = rng.random_range(-half..=half);
                 Point2::new(0.5 * (w - 1.0) + r * c, 0.5 * (h - 1.0) + r * s)
             }
-            SyntheticCamera::Panorama(p) => {
-                Point2::new(rng.random_range(-0.5..w - 0.5), p.cy)
-            }
+            SyntheticCamera::Panorama(p) => Point2::new(rng.random_range(-0.5..w - 0.5), p.cy),
         })
         .collect();
     Correspondences::from_cameras(&camera, &camera, pa, pb.to_vec()).unwrap_or_default()
@@ -1147,7 +1154,10 @@ mod tests {
                     if kind.is_panoramic() {
                         assert!(d > OUTLIER_MIN_DISTANCE_PX, "{kind:?} outlier at {d} px");
                     } else {
-                        assert!(d > 0.5 * OUTLIER_MIN_DISTANCE_PX, "{kind:?} outlier at {d} px");
+                        assert!(
+                            d > 0.5 * OUTLIER_MIN_DISTANCE_PX,
+                            "{kind:?} outlier at {d} px"
+                        );
                     }
                 }
             }
@@ -1167,8 +1177,16 @@ mod tests {
                     let rho = x.x.hypot(x.z);
                     assert!((1.0..=8.0).contains(&rho));
                 }
-                assert!(s.camera.contains(s.clean_a[i]), "{kind:?} {:?}", s.clean_a[i]);
-                assert!(s.camera.contains(s.clean_b[i]), "{kind:?} {:?}", s.clean_b[i]);
+                assert!(
+                    s.camera.contains(s.clean_a[i]),
+                    "{kind:?} {:?}",
+                    s.clean_a[i]
+                );
+                assert!(
+                    s.camera.contains(s.clean_b[i]),
+                    "{kind:?} {:?}",
+                    s.clean_b[i]
+                );
                 let pb = s.camera.project(&xb).unwrap();
                 assert!((pb - s.clean_b[i]).norm() < 1e-9);
             }
@@ -1177,7 +1195,10 @@ mod tests {
 
     #[test]
     fn panoramic_points_lie_all_around() {
-        let s = generate(&SceneParams::new(SceneKind::PanoramicPlanarMotion, 200, 0.0, 0.0), 2);
+        let s = generate(
+            &SceneParams::new(SceneKind::PanoramicPlanarMotion, 200, 0.0, 0.0),
+            2,
+        );
         let (a, _) = bearings(&s);
         assert!(a.iter().filter(|b| b.z < 0.0).count() > 50);
         assert!(a.iter().filter(|b| b.x < 0.0).count() > 50);
@@ -1186,7 +1207,10 @@ mod tests {
     #[test]
     fn planar_motion_has_zero_y_translation_and_rotation_about_y() {
         for seed in 0..50 {
-            let s = generate(&SceneParams::new(SceneKind::PanoramicPlanarMotion, 20, 0.0, 0.0), seed);
+            let s = generate(
+                &SceneParams::new(SceneKind::PanoramicPlanarMotion, 20, 0.0, 0.0),
+                seed,
+            );
             assert!(s.pose.translation.y.abs() < 1e-12);
             let axis = s.pose.rotation.axis().map(|a| a.into_inner());
             if let Some(axis) = axis {
@@ -1222,7 +1246,10 @@ mod tests {
                     }
                 }
             }
-            let s = generate(&SceneParams::new(SceneKind::PureRotation, 100, 0.5, 0.0), seed);
+            let s = generate(
+                &SceneParams::new(SceneKind::PureRotation, 100, 0.5, 0.0),
+                seed,
+            );
             let (pa, pb) = s.correspondences.pixels().unwrap();
             let h = s.homography.unwrap();
             for i in 0..s.len() {
@@ -1286,7 +1313,10 @@ mod tests {
     #[test]
     fn precision_recall_counts() {
         let truth = [true, true, false, false];
-        assert_eq!(precision_recall(&[true, false, true, false], &truth), (0.5, 0.5));
+        assert_eq!(
+            precision_recall(&[true, false, true, false], &truth),
+            (0.5, 0.5)
+        );
         assert_eq!(precision_recall(&[false; 4], &truth), (1.0, 0.0));
         assert_eq!(precision_recall(&[true; 4], &truth), (0.5, 1.0));
     }
@@ -1306,8 +1336,15 @@ mod tests {
         assert!(line.len() >= 30);
         let (ba, bb) = line.bearings().unwrap();
         let e = s.essential();
-        assert!(ba.iter().zip(bb).all(|(a, b)| b.dot(&(e * a)).abs() < 1e-12));
-        let p = generate(&SceneParams::new(SceneKind::PanoramicPlanarMotion, 50, 0.2, 0.0), 1);
+        assert!(
+            ba.iter()
+                .zip(bb)
+                .all(|(a, b)| b.dot(&(e * a)).abs() < 1e-12)
+        );
+        let p = generate(
+            &SceneParams::new(SceneKind::PanoramicPlanarMotion, 50, 0.2, 0.0),
+            1,
+        );
         let col = collinear_in_a(&p, 2);
         let (ba, _) = col.bearings().unwrap();
         assert!(ba.iter().all(|b| b.y.abs() < 1e-12));
@@ -1315,11 +1352,20 @@ mod tests {
 
     #[test]
     fn odd_parameters_do_not_panic() {
-        let s = generate(&SceneParams::new(SceneKind::General, 0, f64::NAN, f64::INFINITY), 0);
+        let s = generate(
+            &SceneParams::new(SceneKind::General, 0, f64::NAN, f64::INFINITY),
+            0,
+        );
         assert!(s.is_empty());
         let s = generate(&SceneParams::new(SceneKind::Planar, 3, 7.0, -1.0), 0);
         assert_eq!(s.n_outliers(), 3);
         assert_eq!(s.noise_px, 0.0);
-        assert!(identical_points(&generate(&SceneParams::new(SceneKind::General, 0, 0.0, 0.0), 0), 5).is_empty());
+        assert!(
+            identical_points(
+                &generate(&SceneParams::new(SceneKind::General, 0, 0.0, 0.0), 0),
+                5
+            )
+            .is_empty()
+        );
     }
 }

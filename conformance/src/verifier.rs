@@ -108,16 +108,22 @@ impl VerifierBounds {
     }
 
     /// Bounds of the five-point essential-matrix verifier (`"five-point"`, Nistér/Stewénius):
-    /// [`SceneKind::General`], N = 200, 50 % outliers, 0.5 px noise; rotation ≤ 0.5°, translation
-    /// direction ≤ 2°; precision and recall ≥ 0.95; names pure rotations and planar scenes.
+    /// [`SceneKind::General`], N = 200, 50 % outliers, 0.5 px noise; rotation ≤ 0.75°, translation
+    /// direction ≤ 2.5°; precision and recall ≥ 0.95; names pure rotations and planar scenes.
+    ///
+    /// The angle bounds sit above the statistical limit of these scenes, not at a typical error:
+    /// the maximum-likelihood pose (Levenberg–Marquardt on the true inliers, started at the truth)
+    /// has a median rotation error near 0.03° but reaches 0.52° / 1.36° on hard sideways-motion
+    /// seeds (for example seed 17660896805661350595), so a bound of 0.5° would fail a perfect
+    /// estimator.
     pub fn five_point() -> Self {
         VerifierBounds {
             scene: SceneKind::General,
             n: 200,
             outlier_rate: 0.5,
             noise_px: 0.5,
-            max_rotation_deg: 0.5,
-            max_translation_deg: 2.0,
+            max_rotation_deg: 0.75,
+            max_translation_deg: 2.5,
             max_model_error_px: f64::INFINITY,
             min_precision: 0.95,
             min_recall: 0.95,
@@ -368,12 +374,12 @@ fn check_error(
             rotation_deg,
             translation_deg,
         } => {
-            if !(rotation_deg <= max_rotation_deg) {
+            if rotation_deg.is_nan() || rotation_deg > max_rotation_deg {
                 return Err(fail(format!(
                     "rotation error {rotation_deg:.3e}° > {max_rotation_deg:.3e}° on {scene:?}"
                 )));
             }
-            if !(translation_deg <= max_translation_deg) {
+            if translation_deg.is_nan() || translation_deg > max_translation_deg {
                 return Err(fail(format!(
                     "translation error {translation_deg:.3e}° > {max_translation_deg:.3e}° on \
                      {scene:?}"
@@ -381,7 +387,7 @@ fn check_error(
             }
         }
         ModelError::Pixels(px) => {
-            if !(px <= max_px) {
+            if px.is_nan() || px > max_px {
                 return Err(fail(format!(
                     "mean model error of the clean true correspondences {px:.3e} px > \
                      {max_px:.3e} px on {scene:?}"
@@ -469,7 +475,12 @@ pub fn accurate_under_noise(
     scene: &Scene,
     bounds: &VerifierBounds,
 ) -> Result<(), TestCaseError> {
-    let v = call_ok(verifier, &scene.correspondences, scene.seed, "a noisy scene")?;
+    let v = call_ok(
+        verifier,
+        &scene.correspondences,
+        scene.seed,
+        "a noisy scene",
+    )?;
     check_shape(&v, scene.len())?;
     expect_outcome(&v, &[Outcome::Verified], scene)?;
     let err = model_error(model_of(&v, scene)?, scene).map_err(fail)?;
@@ -489,7 +500,12 @@ pub fn inlier_precision_recall(
     scene: &Scene,
     bounds: &VerifierBounds,
 ) -> Result<(), TestCaseError> {
-    let v = call_ok(verifier, &scene.correspondences, scene.seed, "a noisy scene")?;
+    let v = call_ok(
+        verifier,
+        &scene.correspondences,
+        scene.seed,
+        "a noisy scene",
+    )?;
     check_shape(&v, scene.len())?;
     let (p, r) = precision_recall_of(&v.inliers, scene);
     if !(p >= bounds.min_precision && r >= bounds.min_recall) {
@@ -523,7 +539,9 @@ pub fn deterministic(verifier: &dyn Verifier, scene: &Scene) -> Result<(), TestC
         Err(fail(format!(
             "two runs with seed {} differ on {scene:?}: {:?} vs {:?}",
             scene.seed,
-            first.as_ref().map(|v| (v.outcome, v.n_inliers(), v.iterations, v.score)),
+            first
+                .as_ref()
+                .map(|v| (v.outcome, v.n_inliers(), v.iterations, v.score)),
             second
                 .as_ref()
                 .map(|v| (v.outcome, v.n_inliers(), v.iterations, v.score)),
@@ -611,10 +629,7 @@ pub fn non_finite_inputs(space: Space, scene: &Scene) -> Vec<(String, Correspond
             let Some((a, b)) = scene.correspondences.bearings() else {
                 return out;
             };
-            let res = scene
-                .correspondences
-                .angular_resolution()
-                .unwrap_or(1e-3);
+            let res = scene.correspondences.angular_resolution().unwrap_or(1e-3);
             let (mut a1, b1) = (a.to_vec(), b.to_vec());
             a1[mid].x = f64::NAN;
             let (a2, mut b2) = (a.to_vec(), b.to_vec());
@@ -659,7 +674,11 @@ pub fn degenerate_inputs(scene: &Scene, seed: u64) -> Vec<(&'static str, Corresp
     let n = scene.len().max(20);
     vec![
         ("all points identical", identical_points(scene, n), true),
-        ("all points collinear in image A", collinear_in_a(scene, seed), true),
+        (
+            "all points collinear in image A",
+            collinear_in_a(scene, seed),
+            true,
+        ),
         (
             "all points on one 3-D line (collinear in both images)",
             collinear_3d(scene, n, seed),
@@ -669,8 +688,8 @@ pub fn degenerate_inputs(scene: &Scene, seed: u64) -> Vec<(&'static str, Corresp
 }
 
 /// `degenerate_no_panic`: on identical points and on points collinear in image A the verifier
-/// returns `Ok` with outcome [`Outcome::Degenerate`], [`Outcome::TooFewInliers`] or
-/// [`Outcome::Planar`], or an error of kind [`ErrorKind::Degenerate`]; on points on a 3-D line it
+/// returns `Ok` with outcome [`Outcome::Degenerate`], [`Outcome::TooFewInliers`],
+/// [`Outcome::Planar`] or [`Outcome::PureRotation`] (identical points have no parallax), or an error of kind [`ErrorKind::Degenerate`]; on points on a 3-D line it
 /// may return any outcome. Never a panic, and an `Ok` has the documented shape
 /// ([`check_shape`]).
 pub fn degenerate_no_panic(
@@ -678,14 +697,17 @@ pub fn degenerate_no_panic(
     scene: &Scene,
     seed: u64,
 ) -> Result<(), TestCaseError> {
-    const ALLOWED: [Outcome; 3] = [Outcome::Degenerate, Outcome::TooFewInliers, Outcome::Planar];
+    const ALLOWED: [Outcome; 4] = [
+        Outcome::Degenerate,
+        Outcome::TooFewInliers,
+        Outcome::Planar,
+        Outcome::PureRotation,
+    ];
     for (what, data, strict) in degenerate_inputs(scene, seed) {
         if data.is_empty() {
             return Err(fail(format!("could not build `{what}` from {scene:?}")));
         }
-        match call(verifier, &data, seed)
-            .map_err(|e| fail(format!("{what}: {e}")))?
-        {
+        match call(verifier, &data, seed).map_err(|e| fail(format!("{what}: {e}")))? {
             Ok(v) => {
                 check_shape(&v, data.len()).map_err(|e| fail(format!("{what}: {e}")))?;
                 if strict && !ALLOWED.contains(&v.outcome) {
@@ -741,7 +763,12 @@ pub fn works_through_box<V: Verifier + 'static>(
             boxed.verify(data, seed),
         )
     }))
-    .map_err(|p| fail(format!("boxed verifier panicked: {}", panic_message(p.as_ref()))))?;
+    .map_err(|p| {
+        fail(format!(
+            "boxed verifier panicked: {}",
+            panic_message(p.as_ref())
+        ))
+    })?;
     if (&direct.0, direct.1, direct.2) != (&through.0, through.1, through.2) {
         return Err(fail(format!(
             "boxed verifier reports (name, space, min) {:?}, concrete {:?}",
@@ -955,7 +982,10 @@ macro_rules! verifier_conformance {
 
             #[test]
             fn non_finite_is_error() {
-                check($crate::verifier::non_finite_is_error(&make(), &fixed_scene()));
+                check($crate::verifier::non_finite_is_error(
+                    &make(),
+                    &fixed_scene(),
+                ));
             }
 
             #[test]
@@ -969,7 +999,6 @@ macro_rules! verifier_conformance {
         }
     };
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -1026,7 +1055,11 @@ mod tests {
             .map(|&i| (p[i].x - cx).hypot(p[i].y - cy))
             .sum::<f64>()
             / n;
-        let s = if d > 1e-12 { std::f64::consts::SQRT_2 / d } else { 1.0 };
+        let s = if d > 1e-12 {
+            std::f64::consts::SQRT_2 / d
+        } else {
+            1.0
+        };
         Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0)
     }
 
@@ -1055,7 +1088,12 @@ mod tests {
         Some(e / e.norm())
     }
 
-    fn depths_positive(r: &Matrix3<f64>, t: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+    fn depths_positive(
+        r: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+    ) -> bool {
         let ra = r * a;
         let (m11, m12, m22) = (ra.dot(&ra), -ra.dot(b), b.dot(b));
         let (r1, r2) = (-ra.dot(t), b.dot(t));
@@ -1116,7 +1154,13 @@ mod tests {
                 }
             } else {
                 let t = p.translation.into_inner();
-                let u1 = t.cross(&if t.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+                let u1 = t
+                    .cross(&if t.x.abs() < 0.9 {
+                        Vector3::x()
+                    } else {
+                        Vector3::y()
+                    })
+                    .normalize();
                 let u2 = t.cross(&u1);
                 RelativePose {
                     rotation: Rotation3::new(Vector3::new(x[0], x[1], x[2])) * p.rotation,
@@ -1126,12 +1170,16 @@ mod tests {
         };
         let resid = |p: &RelativePose| -> Vec<f64> {
             let e = essential_of(p);
-            idx.iter().map(|&i| {
-                let (a, b) = (d.a[i], d.b[i]);
-                let (ea, etb) = (e * a, e.transpose() * b);
-                let den = ((etb - a * a.dot(&etb)).norm_squared() + (ea - b * b.dot(&ea)).norm_squared()).sqrt();
-                if den > 0.0 { b.dot(&ea) / den } else { 0.0 }
-            }).collect()
+            idx.iter()
+                .map(|&i| {
+                    let (a, b) = (d.a[i], d.b[i]);
+                    let (ea, etb) = (e * a, e.transpose() * b);
+                    let den = ((etb - a * a.dot(&etb)).norm_squared()
+                        + (ea - b * b.dot(&ea)).norm_squared())
+                    .sqrt();
+                    if den > 0.0 { b.dot(&ea) / den } else { 0.0 }
+                })
+                .collect()
         };
         let (mut p, mut lambda) = (pose, 1e-3);
         let mut r = resid(&p);
@@ -1157,7 +1205,9 @@ mod tests {
                     a[(c, c)] *= 1.0 + lambda;
                     a[(c, c)] += 1e-12;
                 }
-                let Some(dx) = a.lu().solve(&(-&g)) else { break };
+                let Some(dx) = a.lu().solve(&(-&g)) else {
+                    break;
+                };
                 let cand = apply(&p, dx.as_slice());
                 let rc = resid(&cand);
                 let cc: f64 = rc.iter().map(|v| v * v).sum();
@@ -1185,7 +1235,11 @@ mod tests {
             .fold(Matrix3::zeros(), |m, &i| m + d.b[i] * d.a[i].transpose());
         let svd = m.svd(true, true);
         let (u, vt) = (svd.u?, svd.v_t?);
-        let s = if (u * vt).determinant() < 0.0 { -1.0 } else { 1.0 };
+        let s = if (u * vt).determinant() < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
         Some(u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, s)) * vt)
     }
 
@@ -1198,7 +1252,8 @@ mod tests {
 
     /// LO-MSAC: truncated quadratic cost, an adaptive number of iterations, and local optimization
     /// of every new best model.
-    fn ransac<M>(
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn ransac<M: Clone>(
         n: usize,
         s: usize,
         seed: u64,
@@ -1215,30 +1270,40 @@ mod tests {
             let r: Vec<f64> = (0..n).map(|i| res(m, i)).collect();
             let mask: Vec<bool> = r.iter().map(|&r| r < thr).collect();
             let c = mask.iter().filter(|&&b| b).count();
-            let cost = r.iter().map(|&r| if r < thr { r * r } else { thr * thr }).sum();
+            let cost = r
+                .iter()
+                .map(|&r| if r < thr { r * r } else { thr * thr })
+                .sum();
             (mask, c, cost)
         };
         // Local optimization of a new best model: Sampson-weighted refits on the
         // correspondences within a shrinking multiple of the threshold, kept while the cost drops.
+        // Local optimization of a new best model: iterated Sampson-weighted refits on a
+        // shrinking multiple of the threshold, every step taken, the best model seen kept. With
+        // `switch` the last-stage refits change the model class (rank 2 → essential) and only
+        // they compete.
         let local = |m: M, scored: (Vec<bool>, usize, f64)| -> (M, (Vec<bool>, usize, f64)) {
-            let (mut m, mut sc) = (m, scored);
-            let mut switched = !switch;
-            for mult in [3.0, 2.0, 2.0, 1.5, 1.5, 1.0] {
+            let mut best = (!switch).then(|| (m.clone(), scored));
+            let mut cur = m;
+            for mult in [5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.5, 1.0] {
                 let last = mult <= 1.5;
-                let idx: Vec<usize> = (0..n).filter(|&i| res(&m, i) < mult * thr).collect();
+                let idx: Vec<usize> = (0..n).filter(|&i| res(&cur, i) < mult * thr).collect();
                 if idx.len() <= s {
                     break;
                 }
-                let Some(m2) = refit(&m, &idx, last) else { break };
+                let Some(m2) = refit(&cur, &idx, last) else {
+                    break;
+                };
                 let sc2 = score(&m2);
-                // With `switch`, the first last-stage refit changes the model class (rank 2 →
-                // essential) and is taken whatever its cost.
-                if sc2.2 < sc.2 || (last && !switched) {
-                    (m, sc) = (m2, sc2);
+                if (last || !switch) && best.as_ref().is_none_or(|b| sc2.2 < b.1.2) {
+                    best = Some((m2.clone(), sc2));
                 }
-                switched |= last;
+                cur = m2;
             }
-            (m, sc)
+            best.unwrap_or_else(|| {
+                let sc = score(&cur);
+                (cur, sc)
+            })
         };
         while it < needed {
             it += 1;
@@ -1373,7 +1438,7 @@ mod tests {
                     }
                     let hh = Matrix3::from_row_slice(&null_vector(&rows, 9)?);
                     let s = hh.singular_values();
-                    if !(s.min() > 1e-8 * s.max()) {
+                    if s.min().is_nan() || s.min() <= 1e-8 * s.max() {
                         return None;
                     }
                     let h = tb.try_inverse()? * hh * ta;
@@ -1500,7 +1565,9 @@ mod tests {
             let main = best.map(|(m, mask, _, _)| {
                 let (m, mask) = if self.kind == Kind::E {
                     let e = to_essential(&m).unwrap_or(m);
-                    let mask = (0..n).map(|i| self.residual(&e, &d, i) < thr).collect::<Vec<_>>();
+                    let mask = (0..n)
+                        .map(|i| self.residual(&e, &d, i) < thr)
+                        .collect::<Vec<_>>();
                     (e, mask)
                 } else {
                     (m, mask)
@@ -1510,13 +1577,25 @@ mod tests {
                     .then(|| pose_from_e(&m, &d, &idx))
                     .flatten();
                 // Maximum-likelihood-style refinement of the pose on the inliers, twice.
+                // Kept only if it lowers the truncated quadratic cost.
                 let (mut m, mut mask) = (m, mask);
+                let cost = |m: &Matrix3<f64>| -> f64 {
+                    (0..n)
+                        .map(|i| self.residual(m, &d, i).powi(2).min(thr * thr))
+                        .sum()
+                };
                 if let Some(p0) = pose {
                     let mut p = p0;
-                    for _ in 0..2 {
+                    let mut best_cost = cost(&m);
+                    for _ in 0..3 {
                         let idx: Vec<usize> = (0..n).filter(|&i| mask[i]).collect();
-                        p = refine_pose(p, &d, &idx, self.kind == Kind::PlanarE);
-                        m = essential_of(&p);
+                        let cand = refine_pose(p, &d, &idx, self.kind == Kind::PlanarE);
+                        let mc = essential_of(&cand);
+                        let c = cost(&mc);
+                        if c.is_nan() || c >= best_cost {
+                            break;
+                        }
+                        (p, m, best_cost) = (cand, mc, c);
                         mask = (0..n).map(|i| self.residual(&m, &d, i) < thr).collect();
                     }
                     pose = Some(p);
@@ -1532,7 +1611,7 @@ mod tests {
             let mut named = None;
             let mut alt = None;
             if self.detect {
-                let explains = |c: usize| c >= MIN_INLIERS && c as f64 >= 0.8 * n_main as f64;
+                let explains = |c: usize| c >= MIN_INLIERS && c as f64 >= 0.75 * n_main as f64;
                 match self.kind {
                     Kind::F => {
                         let h = Reference::new(Kind::H);
@@ -1609,49 +1688,140 @@ mod tests {
         }
     }
 
-    fn small_config() -> proptest::test_runner::Config {
-        proptest::test_runner::Config {
-            cases: 6,
-            ..crate::config()
-        }
-    }
-
-    crate::verifier_conformance!(
-        reference_eight_point,
-        Reference::new(Kind::F),
-        VerifierBounds::eight_point(),
-        config = small_config()
-    );
+    // The macro, end to end, on the homography reference (plain and boxed). Its proptests take
+    // their case count from PROPTEST_CASES like any user's.
     crate::verifier_conformance!(
         reference_homography,
         Reference::new(Kind::H),
-        VerifierBounds::homography(),
-        config = small_config()
-    );
-    crate::verifier_conformance!(
-        reference_essential,
-        Reference::new(Kind::E),
-        VerifierBounds {
-            detects_planar: false,
-            ..VerifierBounds::five_point()
-        },
-        config = small_config()
-    );
-    crate::verifier_conformance!(
-        reference_planar,
-        Reference::new(Kind::PlanarE),
-        VerifierBounds::planar(),
-        config = small_config()
+        VerifierBounds::homography()
     );
     crate::verifier_conformance!(
         reference_boxed,
         Box::new(Reference::new(Kind::H)) as Box<dyn Verifier>,
         VerifierBounds::homography(),
         config = proptest::test_runner::Config {
-            cases: 2,
+            cases: 4,
             ..crate::config()
         }
     );
+
+    /// Every property on fixed seeds (independent of PROPTEST_CASES).
+    fn run_suite<V: Verifier + Clone + 'static>(
+        v: &V,
+        b: &VerifierBounds,
+        seeds: std::ops::Range<u64>,
+    ) {
+        let fixed = generate(&b.scene_params(), FIXED_SEED);
+        too_few_is_error(v, &fixed).unwrap();
+        non_finite_is_error(v, &fixed).unwrap();
+        degenerate_no_panic(v, &fixed, FIXED_SEED).unwrap();
+        for seed in seeds {
+            let noisy = generate(&b.scene_params(), seed);
+            recovers_planted_model(v, &generate(&b.noise_free_params(), seed), b).unwrap();
+            accurate_under_noise(v, &noisy, b).unwrap();
+            inlier_precision_recall(v, &noisy, b).unwrap();
+            deterministic(v, &noisy).unwrap();
+            inlier_mask_len(v, &noisy).unwrap();
+            works_through_box(v, Box::new(v.clone()), &noisy).unwrap();
+            names_pure_rotation(v, &generate(&b.pure_rotation_params(), seed), b).unwrap();
+            names_planar_scene(v, &generate(&b.planar_params(), seed), b).unwrap();
+        }
+    }
+
+    /// The linear reference verifiers (no five-point or planar two-point solver, a simple LO)
+    /// are held to looser accuracy than the standard bounds: twice the error, precision and
+    /// recall 0.9. That the standard bounds themselves are attainable on these scenes is
+    /// `standard_pose_bounds_are_achievable_on_the_true_inliers`.
+    fn loosened(b: VerifierBounds) -> VerifierBounds {
+        VerifierBounds {
+            max_rotation_deg: 2.0 * b.max_rotation_deg,
+            max_translation_deg: 2.0 * b.max_translation_deg,
+            max_model_error_px: 2.0 * b.max_model_error_px,
+            min_precision: 0.9,
+            min_recall: 0.9,
+            ..b
+        }
+    }
+
+    #[test]
+    fn reference_eight_point_passes_the_suite() {
+        run_suite(
+            &Reference::new(Kind::F),
+            &loosened(VerifierBounds::eight_point()),
+            0..8,
+        );
+    }
+
+    #[test]
+    fn reference_essential_passes_the_suite() {
+        let b = VerifierBounds {
+            detects_planar: false,
+            ..VerifierBounds::five_point()
+        };
+        run_suite(&Reference::new(Kind::E), &loosened(b), 0..8);
+    }
+
+    #[test]
+    fn reference_planar_passes_the_suite() {
+        run_suite(
+            &Reference::new(Kind::PlanarE),
+            &loosened(VerifierBounds::planar()),
+            0..8,
+        );
+    }
+
+    #[test]
+    fn reference_homography_passes_the_suite_at_the_standard_bounds() {
+        run_suite(
+            &Reference::new(Kind::H),
+            &VerifierBounds::homography(),
+            0..8,
+        );
+    }
+
+    /// The scenes are not too hard for the standard bounds: a maximum-likelihood pose refined on
+    /// the true inliers meets them on every one of 64 seeds with margin.
+    #[test]
+    fn standard_pose_bounds_are_achievable_on_the_true_inliers() {
+        for (kind, b) in [
+            (Kind::E, VerifierBounds::five_point()),
+            (Kind::PlanarE, VerifierBounds::planar()),
+        ] {
+            let r = Reference::new(kind);
+            let (mut worst_rot, mut worst_tr) = (0.0f64, 0.0f64);
+            for seed in 0..64 {
+                let s = generate(&b.scene_params(), seed);
+                let (a, bb) = s.correspondences.bearings().unwrap();
+                let res = s.correspondences.angular_resolution().unwrap();
+                let d = Data {
+                    a: a.to_vec(),
+                    b: bb.to_vec(),
+                    res,
+                };
+                let inl = s.inlier_indices();
+                let mut m = r.fit(&d, &inl).unwrap();
+                for _ in 0..4 {
+                    m = r.refit(&m, &d, &inl, true).unwrap();
+                }
+                let p = refine_pose(
+                    pose_from_e(&m, &d, &inl).unwrap(),
+                    &d,
+                    &inl,
+                    kind == Kind::PlanarE,
+                );
+                worst_rot = worst_rot.max(p.rotation_error(&s.pose).to_degrees());
+                worst_tr = worst_tr.max(p.translation_error(&s.pose).to_degrees());
+            }
+            assert!(
+                worst_rot < 0.8 * b.max_rotation_deg,
+                "{kind:?}: {worst_rot}°"
+            );
+            assert!(
+                worst_tr < 0.8 * b.max_translation_deg,
+                "{kind:?}: {worst_tr}°"
+            );
+        }
+    }
 
     // -----------------------------------------------------------------------------------------
     // Broken verifiers: the suite must fail them.
@@ -1734,11 +1904,17 @@ mod tests {
             let call = self.calls.fetch_add(1, Ordering::SeqCst);
             match self.fault {
                 Fault::PanicsOnNonFinite => {
-                    assert!(data.first_non_finite(self.space()).is_none(), "cannot handle NaN");
+                    assert!(
+                        data.first_non_finite(self.space()).is_none(),
+                        "cannot handle NaN"
+                    );
                 }
                 Fault::PanicsOnIdentical => {
                     let (a, _) = data.pixels().unwrap();
-                    assert!(a.len() < 2 || a.iter().any(|p| *p != a[0]), "identical points");
+                    assert!(
+                        a.len() < 2 || a.iter().any(|p| *p != a[0]),
+                        "identical points"
+                    );
                 }
                 Fault::WrongErrorKind if data.len() < self.min_correspondences() => {
                     return Err(Error::degenerate("too few"));
@@ -1765,39 +1941,6 @@ mod tests {
 
     fn fixed(bounds: &VerifierBounds) -> Scene {
         generate(&bounds.scene_params(), FIXED_SEED)
-    }
-
-    #[test]
-    fn dbg_case() {
-        use topomap_traits::CameraModel;
-        for seed in [1u64, 10391265872826386891] {
-            let s = generate(&SceneParams::new(SceneKind::General, 200, 0.5, if seed == 1 { 0.5 } else { 0.0 }), seed);
-            let r = Reference::new(Kind::E);
-            let (a, b) = s.correspondences.bearings().unwrap();
-            let d = Data { a: a.to_vec(), b: b.to_vec(), res: s.camera.angular_resolution() };
-            let v = r.verify(&s.correspondences, s.seed).unwrap();
-            let m = v.model.clone().unwrap();
-            let e = s.essential();
-            let cost = |m: &Matrix3<f64>| (0..s.len()).map(|i| r.residual(m, &d, i).powi(2).min(4.0)).sum::<f64>();
-            let cnt = |m: &Matrix3<f64>| (0..s.len()).filter(|&i| r.residual(m, &d, i) < 2.0).count();
-            println!("seed {seed}: err {:?} iters {} cost truth {:.2} found {:.2} count truth {} found {} pr {:?}", model_error(&m, &s), v.iterations, cost(&e), cost(&m.matrix), cnt(&e), cnt(&m.matrix), precision_recall_of(&v.inliers, &s));
-        }
-    }
-
-    #[test]
-    fn reference_passes_properties_on_fixed_scenes() {
-        // The same checks the macro runs, on a few more seeds for the E verifier.
-        let b = VerifierBounds {
-            detects_planar: false,
-            ..VerifierBounds::five_point()
-        };
-        let v = Reference::new(Kind::E);
-        for seed in 0..4 {
-            let s = generate(&b.scene_params(), seed);
-            accurate_under_noise(&v, &s, &b).unwrap();
-            inlier_precision_recall(&v, &s, &b).unwrap();
-            recovers_planted_model(&v, &generate(&b.noise_free_params(), seed), &b).unwrap();
-        }
     }
 
     #[test]
@@ -1832,17 +1975,39 @@ mod tests {
     #[test]
     fn all_inliers_identity_fails_accuracy_precision_errors_and_degeneracy() {
         for (kind, space, bounds) in [
-            (ModelKind::Essential, Space::Bearings, VerifierBounds::five_point()),
-            (ModelKind::PlanarEssential, Space::Bearings, VerifierBounds::planar()),
-            (ModelKind::Fundamental, Space::Pixels, VerifierBounds::eight_point()),
-            (ModelKind::Homography, Space::Pixels, VerifierBounds::homography()),
+            (
+                ModelKind::Essential,
+                Space::Bearings,
+                VerifierBounds::five_point(),
+            ),
+            (
+                ModelKind::PlanarEssential,
+                Space::Bearings,
+                VerifierBounds::planar(),
+            ),
+            (
+                ModelKind::Fundamental,
+                Space::Pixels,
+                VerifierBounds::eight_point(),
+            ),
+            (
+                ModelKind::Homography,
+                Space::Pixels,
+                VerifierBounds::homography(),
+            ),
         ] {
             let v = AllInliersIdentity(kind, space);
             let s = fixed(&bounds);
             let clean = generate(&bounds.noise_free_params(), FIXED_SEED);
-            assert!(recovers_planted_model(&v, &clean, &bounds).is_err(), "{kind:?}");
+            assert!(
+                recovers_planted_model(&v, &clean, &bounds).is_err(),
+                "{kind:?}"
+            );
             assert!(accurate_under_noise(&v, &s, &bounds).is_err(), "{kind:?}");
-            assert!(inlier_precision_recall(&v, &s, &bounds).is_err(), "{kind:?}");
+            assert!(
+                inlier_precision_recall(&v, &s, &bounds).is_err(),
+                "{kind:?}"
+            );
             assert!(too_few_is_error(&v, &s).is_err(), "{kind:?}");
             assert!(non_finite_is_error(&v, &s).is_err(), "{kind:?}");
             assert!(degenerate_no_panic(&v, &s, 1).is_err(), "{kind:?}");
@@ -1895,7 +2060,11 @@ mod tests {
             },
             VerifierBounds::planar(),
         ] {
-            let kind = if b.scene.is_panoramic() { Kind::PlanarE } else { Kind::E };
+            let kind = if b.scene.is_panoramic() {
+                Kind::PlanarE
+            } else {
+                Kind::E
+            };
             let v = Broken::new(kind, Fault::FlippedTranslation);
             let e = accurate_under_noise(&v, &fixed(&b), &b).unwrap_err();
             assert!(e.to_string().contains("translation"), "{e}");

@@ -99,7 +99,8 @@ pub trait Planner<G: GraphBase>: Send + Sync {
     /// Name of the planner.
     fn name(&self) -> &str;
     /// A cheapest route, or `None` when `goal` is unreachable.
-    fn plan(&self, graph: G, start: G::NodeId, goal: G::NodeId) -> Result<Option<Route<G::NodeId>>>;
+    fn plan(&self, graph: G, start: G::NodeId, goal: G::NodeId)
+    -> Result<Option<Route<G::NodeId>>>;
     /// Cost to go from every node to `goal` (infinite where unreachable), indexed by
     /// `NodeIndexable::to_index`.
     fn cost_to_go(&self, graph: G, goal: G::NodeId) -> Result<Vec<f64>>;

@@ -163,11 +163,12 @@ impl Correspondences {
     /// The index of the first correspondence with a non-finite coordinate in `space`, if any.
     pub fn first_non_finite(&self, space: Space) -> Option<usize> {
         match space {
-            Space::Pixels => self
-                .pixels_a
-                .iter()
-                .zip(&self.pixels_b)
-                .position(|(a, b)| !(a.coords.iter().chain(b.coords.iter()).all(|v| v.is_finite()))),
+            Space::Pixels => self.pixels_a.iter().zip(&self.pixels_b).position(|(a, b)| {
+                !(a.coords
+                    .iter()
+                    .chain(b.coords.iter())
+                    .all(|v| v.is_finite()))
+            }),
             Space::Bearings => self
                 .bearings_a
                 .iter()
@@ -425,7 +426,10 @@ pub trait MinimalSolver: Send + Sync {
 /// - `non_finite_is_error`: NaN/inf in the data the verifier reads →
 ///   [`NonFinite`](crate::ErrorKind::NonFinite) error.
 /// - `degenerate_no_panic`: identical or collinear points → `Ok` with outcome `Degenerate`,
-///   `TooFewInliers` or `Planar`, or a `Degenerate` error; never a panic.
+///   `TooFewInliers`, `Planar` or `PureRotation` (identical points have no parallax), or a
+///   `Degenerate` error; never a panic.
+/// - `names_pure_rotation` / `names_planar_scene` (for verifiers that claim to): a zero-baseline
+///   scene → `PureRotation` (or `Planar` on pixels); a planar scene → `Planar`.
 /// - `inlier_mask_len`: `inliers.len() == data.len()`.
 pub trait Verifier: Send + Sync + std::fmt::Debug {
     /// The verifier's registry name (`"eight-point"`, `"planar"`, `"homography"`, `"five-point"`).
@@ -487,7 +491,10 @@ mod tests {
     #[test]
     fn mismatched_lengths_are_an_error() {
         let e = Correspondences::from_pixels(vec![Point2::origin()], vec![]).unwrap_err();
-        assert_eq!(crate::HasErrorKind::kind(&e), crate::ErrorKind::InvalidParameter);
+        assert_eq!(
+            crate::HasErrorKind::kind(&e),
+            crate::ErrorKind::InvalidParameter
+        );
     }
 
     #[test]

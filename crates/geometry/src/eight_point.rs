@@ -494,10 +494,9 @@ pub fn essential_8pt(
 /// the identity.
 fn bearing_conditioner(v: &[[f64; 3]]) -> Matrix3<f64> {
     let n = v.len().max(1) as f64;
-    let mean = v
-        .iter()
-        .fold(Vector3::zeros(), |acc, u| acc + Vector3::new(u[0], u[1], u[2]))
-        / n;
+    let mean = v.iter().fold(Vector3::zeros(), |acc, u| {
+        acc + Vector3::new(u[0], u[1], u[2])
+    }) / n;
     let len = mean.norm();
     if !(len > 0.5) {
         return Matrix3::identity();
@@ -681,7 +680,10 @@ impl MinimalSolver for EightPointF {
     }
 
     fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        match data.pixels().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+        match data
+            .pixels()
+            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
+        {
             Some((pa, pb)) => residual::sampson_pixel_sq(model, pa, pb),
             None => f64::INFINITY,
         }
@@ -785,15 +787,19 @@ impl MinimalSolver for EightPointE {
     }
 
     fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        match data.bearings().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+        match data
+            .bearings()
+            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
+        {
             Some((va, vb)) => residual::sampson_bearing_sq(model, va, vb),
             None => f64::INFINITY,
         }
     }
 
-    /// Weighted 8-point on `indices`, with each row also divided by its spherical Sampson gradient
-    /// under `start` (when `start` is a valid E): the linear fit then minimizes the angular Sampson
-    /// error to first order instead of the algebraic error.
+    /// Appends two candidates: the weighted 8-point on `indices`, with each row also divided by its
+    /// spherical Sampson gradient under `start` (when `start` is a valid E), so that the linear fit
+    /// minimizes the angular Sampson error to first order instead of the algebraic error; and the
+    /// Levenberg–Marquardt pose refinement of `start` ([`FivePoint::refine_essential`](crate::five_point::FivePoint::refine_essential)).
     fn refit(
         &self,
         data: &Correspondences,
@@ -816,6 +822,13 @@ impl MinimalSolver for EightPointE {
             ea.norm_squared() + etb.norm_squared() - 2.0 * c * c
         });
         if let Some(e) = essential_8pt(&sa, &sb, w.as_deref().or(weights)) {
+            out.push(e);
+        }
+        // The linear fit is rank deficient on (near-)planar scenes; a pose refinement from the
+        // current model is not, so offer it too and let the robust estimator keep the better one.
+        if let Some(e) =
+            crate::five_point::FivePoint.refine_essential(start, data, indices, weights)
+        {
             out.push(e);
         }
     }
@@ -875,7 +888,6 @@ impl MinimalSolver for EightPointE {
         }
     }
 }
-
 
 /// Row weights for a Sampson-weighted linear refit: `w_k / g_k` with `g_k` the squared Sampson
 /// gradient of row `k` under the start model (`gradient(k)`), rescaled to a maximum of 1. `None`
@@ -1378,7 +1390,13 @@ mod tests {
         assert!(res.iter().all(|r| *r < 1e-12), "residuals {res:?}");
         let all: Vec<usize> = (0..40).collect();
         let mut refit = Vec::new();
-        solver.refit(&data, &all, Some(&vec![0.5; 40]), &Matrix3::zeros(), &mut refit);
+        solver.refit(
+            &data,
+            &all,
+            Some(&vec![0.5; 40]),
+            &Matrix3::zeros(),
+            &mut refit,
+        );
         assert_eq!(refit.len(), 1);
         assert!(max_sampson(&refit[0], &s.a, &s.b) < 1e-8);
         let tv = solver.to_two_view(&models[0], &data, &all);
@@ -1388,7 +1406,13 @@ mod tests {
         let mut none = Vec::new();
         solver.solve(&data, &sample[..7], &mut none);
         solver.solve(&data, &[0, 1, 2, 3, 4, 5, 6, 99], &mut none);
-        solver.refit(&data, &[0, 1, 2, 3, 4, 5, 6, 99], None, &Matrix3::zeros(), &mut none);
+        solver.refit(
+            &data,
+            &[0, 1, 2, 3, 4, 5, 6, 99],
+            None,
+            &Matrix3::zeros(),
+            &mut none,
+        );
         solver.refit(&data, &all, Some(&[1.0; 3]), &Matrix3::zeros(), &mut none);
         assert!(none.is_empty());
         assert!(!solver.sample_ok(&data, &[0, 1, 2, 3, 4, 5, 6, 99]));

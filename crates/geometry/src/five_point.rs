@@ -1273,7 +1273,10 @@ impl MinimalSolver for FivePoint {
     /// five-point solution of lowest cost), takes its pose by cheirality and refines it with
     /// [`refine_pose`]; appends one unit-Frobenius essential matrix.
     fn residual(&self, model: &Matrix3<f64>, data: &Correspondences, i: usize) -> f64 {
-        match data.bearings().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+        match data
+            .bearings()
+            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
+        {
             Some((va, vb)) => sampson_bearing_sq(model, va, vb),
             None => f64::INFINITY,
         }
@@ -1791,7 +1794,13 @@ mod tests {
         .unwrap();
         let mut out = Vec::new();
         FivePoint.solve(&data, &[0, 1, 2, 3, 4], &mut out);
-        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &Matrix3::zeros(), &mut out);
+        FivePoint.refit(
+            &data,
+            &[0, 1, 2, 3, 4, 5],
+            None,
+            &Matrix3::zeros(),
+            &mut out,
+        );
         assert!(out.is_empty());
         let mut res = vec![0.0; 6];
         FivePoint.residuals(&Matrix3::identity(), &data, &mut res);
@@ -1843,7 +1852,13 @@ mod tests {
         let s = scene(&mut rng, 6, false);
         let data = correspondences(&s);
         let mut out = Vec::new();
-        FivePoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &Matrix3::zeros(), &mut out);
+        FivePoint.refit(
+            &data,
+            &[0, 1, 2, 3, 4, 5],
+            None,
+            &Matrix3::zeros(),
+            &mut out,
+        );
         assert_eq!(out.len(), 1);
         assert!(distance_to_truth(&out[0], &s.pose) < 1e-6);
     }

@@ -271,7 +271,10 @@ impl MinimalSolver for Homography4 {
     }
 
     fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        match data.pixels().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) {
+        match data
+            .pixels()
+            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
+        {
             Some((pa, pb)) => residual::transfer_sq(model, pa, pb),
             None => f64::INFINITY,
         }
@@ -669,7 +672,13 @@ mod tests {
         assert!(res.iter().all(|r| *r < 1e-12), "residuals {res:?}");
         let all: Vec<usize> = (0..30).collect();
         let mut refit = Vec::new();
-        solver.refit(&data, &all, Some(&vec![0.7; 30]), &Matrix3::zeros(), &mut refit);
+        solver.refit(
+            &data,
+            &all,
+            Some(&vec![0.7; 30]),
+            &Matrix3::zeros(),
+            &mut refit,
+        );
         assert_eq!(refit.len(), 1);
         assert!(max_transfer(&refit[0], &s.a, &s.b) < 1e-8);
         let tv = solver.to_two_view(&models[0], &data, &all);

@@ -440,7 +440,10 @@ impl MinimalSolver for PlanarFourPoint {
     }
 
     fn residual(&self, model: &PlanarModel, data: &Correspondences, i: usize) -> f64 {
-        let Some((pa, pb)) = data.bearings().and_then(|(a, b)| Some((a.get(i)?, b.get(i)?))) else {
+        let Some((pa, pb)) = data
+            .bearings()
+            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
+        else {
             return f64::INFINITY;
         };
         if !pa.iter().chain(pb.iter()).all(|v| v.is_finite()) {

@@ -13,7 +13,7 @@ use topomap_traits::{
 
 use crate::{
     RobustError,
-    degeneracy::{homography_fraction, rotation_fraction},
+    degeneracy::{is_planar, is_pure_rotation, on_one_line},
     mestimator::{HuberParams, irls_huber},
     ransac::{RansacParams, check_data, ransac, score_all},
 };
@@ -21,13 +21,21 @@ use crate::{
 /// The papers' edge rule: more than 8 matches → at least 9 inliers.
 pub const MIN_INLIERS: usize = 9;
 /// Fraction of the inliers a rotation or a homography must explain to call the pair degenerate.
-pub const DEGENERACY_FRACTION: f64 = 0.9;
+///
+/// Not close to 1: when the scene is degenerate the epipolar model is under-determined, and RANSAC
+/// picks the member of its family that also takes in some outliers by chance (at 50–70 % outliers,
+/// 10–25 % extra), which the rotation or homography then does not explain.
+pub const DEGENERACY_FRACTION: f64 = 0.75;
+/// The degeneracy tests use this multiple of the verifier's threshold: a rotation or homography
+/// residual is a 2-D transfer error with noise from both images, where the epipolar residual is a
+/// 1-D distance, so the same threshold would miss ~10 % of the true inliers at 3σ.
+pub const DEGENERACY_THRESHOLD_FACTOR: f64 = 2.0;
 /// Default inlier threshold of the epipolar verifiers, pixels (3σ at 0.5 px noise).
 pub const EPIPOLAR_THRESHOLD_PX: f64 = 1.5;
 /// The loose homography threshold of the image-collections paper's verification, pixels.
 pub const HOMOGRAPHY_THRESHOLD_PX: f64 = 6.0;
-/// Salt mixed into the seed of the planarity test so it does not replay the main RANSAC's samples.
-const PLANARITY_SEED_SALT: u64 = 0x9E37_79B9_7F4A_7C15;
+/// Salt mixed into the seed of the degeneracy tests so they do not replay the main RANSAC's samples.
+const DEGENERACY_SEED_SALT: u64 = 0x9E37_79B9_7F4A_7C15;
 
 /// Names accepted by [`verifier_by_name`].
 pub const VERIFIER_NAMES: [&str; 5] = [
@@ -154,18 +162,16 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             Outcome::Degenerate
         } else if self.params.detect_degeneracy && two_view.kind != ModelKind::Homography {
             let frac = self.params.degeneracy_fraction;
-            let rot_threshold = data
-                .angular_resolution()
-                .map(|r| r * self.params.ransac.threshold_px);
-            if rot_threshold.is_some_and(|t| rotation_fraction(data, &indices, t) >= frac) {
-                Outcome::PureRotation
-            } else if homography_fraction(
-                data,
-                &indices,
-                self.params.ransac.threshold_px,
-                seed ^ PLANARITY_SEED_SALT,
-            ) >= frac
+            let threshold_px = DEGENERACY_THRESHOLD_FACTOR * self.params.ransac.threshold_px;
+            let rot_threshold = data.angular_resolution().map(|r| r * threshold_px);
+            let salted = seed ^ DEGENERACY_SEED_SALT;
+            if on_one_line(data, &indices, threshold_px) {
+                Outcome::Degenerate
+            } else if rot_threshold
+                .is_some_and(|t| is_pure_rotation(data, &indices, t, frac, salted))
             {
+                Outcome::PureRotation
+            } else if is_planar(data, &indices, threshold_px, frac, salted) {
                 Outcome::Planar
             } else {
                 Outcome::Verified
