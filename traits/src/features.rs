@@ -273,10 +273,10 @@ pub trait Matcher<D: Descriptor = Sift>: Send + Sync {
             if d1 >= r2 * d2 {
                 continue;
             }
-            if let Some(back) = &back {
-                if back[t as usize].first.map(|f| f.0) != Some(q as u32) {
-                    continue;
-                }
+            if let Some(back) = &back
+                && back.get(t as usize).and_then(|n| n.first).map(|f| f.0) != Some(q as u32)
+            {
+                continue;
             }
             out.push(Match {
                 query: q as u32,

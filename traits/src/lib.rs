@@ -46,8 +46,8 @@ pub use graph::{
     ClusterCount, Clusterer, Clustering, GraphReducer, PairEvidence, Planner, Route, Similarity,
 };
 pub use two_view::{
-    Correspondences, MinimalSolver, ModelKind, Outcome, RelativePose, Space, TwoViewModel,
-    Verification, Verifier,
+    BearingPairs, Correspondences, MinimalSolver, ModelKind, Outcome, PixelPairs, RelativePose,
+    Space, TwoViewModel, Verification, Verifier,
 };
 
 #[cfg(test)]
@@ -74,6 +74,7 @@ mod tests {
     #[test]
     fn graph_traits_are_object_safe() {
         type G<'a> = &'a petgraph::graph::UnGraph<(), f64>;
-        fn _f(_: &dyn GraphReducer<G<'_>>, _: &dyn Clusterer<G<'_>>, _: &dyn Planner<G<'_>>) {}
+        fn takes(_: &dyn GraphReducer<G<'_>>, _: &dyn Clusterer<G<'_>>, _: &dyn Planner<G<'_>>) {}
+        let _ = takes;
     }
 }

@@ -13,6 +13,11 @@ pub enum Space {
     Bearings,
 }
 
+/// Pixels of image A and image B, index-aligned.
+pub type PixelPairs<'a> = (&'a [Point2<f64>], &'a [Point2<f64>]);
+/// Bearings of image A and image B, index-aligned.
+pub type BearingPairs<'a> = (&'a [Vector3<f64>], &'a [Vector3<f64>]);
+
 /// Point correspondences between image A and image B, as pixels, as bearings, or both.
 ///
 /// Index `i` refers to the same correspondence in every array. Pixels are `(column, row)`; bearings are
@@ -136,13 +141,13 @@ impl Correspondences {
     }
 
     /// Pixels in A and B, if present.
-    pub fn pixels(&self) -> Option<(&[Point2<f64>], &[Point2<f64>])> {
+    pub fn pixels(&self) -> Option<PixelPairs<'_>> {
         (!self.pixels_a.is_empty() || self.bearings_a.is_empty())
             .then_some((&self.pixels_a[..], &self.pixels_b[..]))
     }
 
     /// Bearings in A and B, if present.
-    pub fn bearings(&self) -> Option<(&[Vector3<f64>], &[Vector3<f64>])> {
+    pub fn bearings(&self) -> Option<BearingPairs<'_>> {
         (!self.bearings_a.is_empty() || self.pixels_a.is_empty())
             .then_some((&self.bearings_a[..], &self.bearings_b[..]))
     }

@@ -1506,32 +1506,4 @@ mod tests {
         let data = Correspondences::from_bearings(a2, b, 1e-3).unwrap();
         assert!(!solver.sample_ok(&data, &sample));
     }
-
-    #[test]
-    #[ignore = "timing, run manually with --ignored --nocapture"]
-    fn timing_fundamental_8pt_minimal() {
-        let mut rng = ChaCha8Rng::seed_from_u64(15);
-        let k = intrinsics(800.0, 320.0, 240.0);
-        let scenes: Vec<_> = (0..64)
-            .map(|_| {
-                let s = pixel_scene(&mut rng, 8, &k, &k);
-                (first8(&s.a), first8(&s.b))
-            })
-            .collect();
-        let mut times = Vec::new();
-        let mut acc = 0.0;
-        for _ in 0..200 {
-            let t0 = std::time::Instant::now();
-            for (a, b) in &scenes {
-                acc += std::hint::black_box(fundamental_8pt_minimal(std::hint::black_box(a), b))
-                    .map_or(0.0, |f| f[(0, 0)]);
-            }
-            times.push(t0.elapsed().as_secs_f64() / scenes.len() as f64);
-        }
-        times.sort_by(f64::total_cmp);
-        println!(
-            "fundamental_8pt_minimal median {:.3} µs ({acc})",
-            times[100] * 1e6
-        );
-    }
 }

@@ -695,29 +695,4 @@ mod tests {
         assert!(!solver.sample_ok(&data, &[0, 1, 2, 30]));
         assert!(!solver.sample_ok(&data, &[0, 0, 1, 2]));
     }
-
-    #[test]
-    #[ignore = "timing, run manually with --ignored --nocapture"]
-    fn timing_homography_4pt() {
-        let mut rng = ChaCha8Rng::seed_from_u64(29);
-        let k = intrinsics(800.0, 320.0, 240.0);
-        let samples: Vec<_> = (0..64)
-            .map(|_| {
-                let s = plane_scene(&mut rng, 4, &k, 300.0);
-                (first4(&s.a), first4(&s.b))
-            })
-            .collect();
-        let mut times = Vec::new();
-        let mut acc = 0.0;
-        for _ in 0..200 {
-            let t0 = std::time::Instant::now();
-            for (a, b) in &samples {
-                acc += std::hint::black_box(homography_4pt(std::hint::black_box(a), b))
-                    .map_or(0.0, |h| h[(0, 0)]);
-            }
-            times.push(t0.elapsed().as_secs_f64() / samples.len() as f64);
-        }
-        times.sort_by(f64::total_cmp);
-        println!("homography_4pt median {:.3} µs ({acc})", times[100] * 1e6);
-    }
 }

@@ -61,10 +61,11 @@ impl MinimalSolver for RotationOnly {
     }
 
     fn solve(&self, data: &Correspondences, sample: &[usize], out: &mut Vec<Rotation3<f64>>) {
-        if let Some((a, b)) = data.bearings() {
-            if let Some(r) = fit_rotation(a, b, sample) {
-                out.push(r);
-            }
+        if let Some(r) = data
+            .bearings()
+            .and_then(|(a, b)| fit_rotation(a, b, sample))
+        {
+            out.push(r);
         }
     }
 
@@ -236,11 +237,11 @@ pub fn on_one_line(data: &Correspondences, indices: &[usize], threshold_px: f64)
     if indices.len() < 3 {
         return true;
     }
-    if let (Some((a, b)), Some(res)) = (data.bearings(), data.angular_resolution()) {
-        if !a.is_empty() {
-            let t = threshold_px * res;
-            return great_circle_rms_rad(a, indices) < t || great_circle_rms_rad(b, indices) < t;
-        }
+    if let (Some((a, b)), Some(res)) = (data.bearings(), data.angular_resolution())
+        && !a.is_empty()
+    {
+        let t = threshold_px * res;
+        return great_circle_rms_rad(a, indices) < t || great_circle_rms_rad(b, indices) < t;
     }
     match data.pixels() {
         Some((a, b)) if !a.is_empty() => {

@@ -1,4 +1,5 @@
 //! The verifier conformance suite for topomap's own verifiers: only macro calls.
+#![allow(clippy::expect_used)]
 
 use topomap_conformance::verifier::VerifierBounds;
 
