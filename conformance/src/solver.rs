@@ -287,3 +287,57 @@ macro_rules! solver_conformance {
         }
     };
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{SceneKind, SceneParams, generate};
+    use nalgebra::Matrix3;
+    use topomap_traits::{ModelKind, TwoViewModel};
+
+    /// A kernel that returns the planted-looking but wrong model (identity E) and misreports its
+    /// residual: it must fail `recovers_planted_model` and `residual_matches_residuals`.
+    struct Broken {
+        too_many: bool,
+    }
+
+    impl MinimalSolver for Broken {
+        type Model = Matrix3<f64>;
+        const SAMPLE_SIZE: usize = 5;
+        const MAX_MODELS: usize = 1;
+        fn space(&self) -> Space {
+            Space::Bearings
+        }
+        fn solve(&self, _: &Correspondences, _: &[usize], out: &mut Vec<Matrix3<f64>>) {
+            out.push(Matrix3::identity());
+            if self.too_many {
+                out.push(Matrix3::identity());
+            }
+        }
+        fn residuals(&self, _: &Matrix3<f64>, _: &Correspondences, out: &mut [f64]) {
+            out.fill(1.0);
+        }
+        fn residual(&self, _: &Matrix3<f64>, _: &Correspondences, _: usize) -> f64 {
+            2.0
+        }
+        fn to_two_view(&self, m: &Matrix3<f64>, _: &Correspondences, _: &[usize]) -> TwoViewModel {
+            TwoViewModel {
+                kind: ModelKind::Essential,
+                matrix: *m,
+                pose: None,
+            }
+        }
+    }
+
+    #[test]
+    fn broken_kernel_fails_the_suite() {
+        let scene = generate(&SceneParams::new(SceneKind::General, 60, 0.0, 0.0), 4);
+        let ok = Broken { too_many: false };
+        assert!(recovers_planted_model(&ok, &scene, 1).is_err());
+        assert!(residual_matches_residuals(&ok, &scene, 1).is_err());
+        assert!(appends_at_most_max_models(&ok, &scene, 1).is_ok());
+        assert!(appends_at_most_max_models(&Broken { too_many: true }, &scene, 1).is_err());
+        // Out-of-range indices must give nothing; the broken kernel ignores its sample.
+        assert!(degenerate_sample_no_panic(&ok, &scene).is_err());
+    }
+}

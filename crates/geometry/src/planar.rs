@@ -1,5 +1,6 @@
-//! Planar-motion essential matrix: the linear 4-point solver, a weighted non-minimal refit, the
-//! decomposition into yaw and heading, and the [`PlanarFourPoint`] kernel for robust estimators.
+//! Planar-motion essential matrix: the linear 4-point solver, a weighted non-minimal linear refit, a
+//! Levenberg–Marquardt refinement over (yaw, heading), the decomposition into yaw and heading, and the
+//! [`PlanarFourPoint`] kernel for robust estimators.
 //!
 //! Method: Booij, Terwijn, Zivkovic, Kröse, "Navigation using an appearance based topological map"
 //! (ICRA 2007). A robot drives on a flat floor; its cameras' y axis is vertical (pointing down). The
@@ -377,6 +378,290 @@ pub fn decompose_planar(
     ))
 }
 
+impl PlanarPose {
+    /// The planar motion with yaw θ and heading φ (radians, any value; the stored angles are wrapped
+    /// to (−π, π]).
+    ///
+    /// `R = R_y(θ)` and `t = −R·C` with the unit direction towards B `C = (−sin φ, 0, cos φ)` in A's
+    /// frame, so `t = (sin(φ−θ), 0, −cos(φ−θ))`. The stored `yaw` and `heading` are
+    /// `pose.ground_yaw()` and `pose.ground_heading()` (equal to θ and φ up to rounding and wrapping).
+    ///
+    /// Returns `None` for a non-finite angle.
+    ///
+    /// ```
+    /// use topomap_geometry::planar::PlanarPose;
+    /// let p = PlanarPose::from_angles(0.3, -1.2).unwrap();
+    /// assert!((p.pose.ground_yaw() - 0.3).abs() < 1e-12);
+    /// assert!((p.pose.ground_heading() + 1.2).abs() < 1e-12);
+    /// ```
+    pub fn from_angles(yaw: f64, heading: f64) -> Option<PlanarPose> {
+        if !(yaw.is_finite() && heading.is_finite()) {
+            return None;
+        }
+        let rotation = rotation_y(yaw.cos(), yaw.sin())?;
+        let c = Vector3::new(-heading.sin(), 0.0, heading.cos());
+        let t = -(rotation * c);
+        let n = t.norm();
+        if !(n.is_finite() && n > 0.0) {
+            return None;
+        }
+        let pose = RelativePose {
+            rotation,
+            translation: Unit::new_unchecked(t / n),
+        };
+        Some(PlanarPose {
+            yaw: pose.ground_yaw(),
+            heading: pose.ground_heading(),
+            pose,
+        })
+    }
+}
+
+/// `E(θ, φ) = [t(φ)]× R(θ)` of the planar motion with yaw θ and heading φ (see
+/// [`PlanarPose::from_angles`]): `e2 = cos(φ−θ)`, `e4 = −cos φ`, `e6 = −sin φ`, `e8 = sin(φ−θ)`,
+/// Frobenius norm √2.
+#[inline]
+fn essential_of_angles(yaw: f64, heading: f64) -> Matrix3<f64> {
+    let (sp, cp) = (heading - yaw).sin_cos();
+    let (sh, ch) = heading.sin_cos();
+    matrix_from(&Vector4::new(cp, -ch, -sh, sp))
+}
+
+/// The partial derivatives `(∂E/∂θ, ∂E/∂φ)` of [`essential_of_angles`].
+#[inline]
+fn essential_derivatives(yaw: f64, heading: f64) -> (Matrix3<f64>, Matrix3<f64>) {
+    let (sp, cp) = (heading - yaw).sin_cos();
+    let (sh, ch) = heading.sin_cos();
+    (
+        matrix_from(&Vector4::new(sp, 0.0, 0.0, -cp)),
+        matrix_from(&Vector4::new(-sp, sh, -ch, cp)),
+    )
+}
+
+/// The signed Sampson residual `r = bᵀEa / √D` (so `r² =` [`sampson_bearing_sq`]) and its gradient
+/// with respect to `(θ, φ)`, given `E` and its two partial derivatives. `None` when `D ≤ 0` (the
+/// residual has no derivative there).
+#[inline]
+fn residual_and_gradient(
+    e: &Matrix3<f64>,
+    de: &(Matrix3<f64>, Matrix3<f64>),
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+) -> Option<(f64, [f64; 2])> {
+    let ea = e * a;
+    let etb = e.transpose() * b;
+    let c = b.dot(&ea);
+    let d = ea.norm_squared() + etb.norm_squared() - 2.0 * c * c;
+    if !(d > 0.0 && d.is_finite()) {
+        return None;
+    }
+    let s = d.sqrt();
+    let grad = |m: &Matrix3<f64>| {
+        let ma = m * a;
+        let mtb = m.transpose() * b;
+        let dc = b.dot(&ma);
+        let dd = 2.0 * ea.dot(&ma) + 2.0 * etb.dot(&mtb) - 4.0 * c * dc;
+        (dc - 0.5 * c * dd / d) / s
+    };
+    Some((c / s, [grad(&de.0), grad(&de.1)]))
+}
+
+/// Relative size (to the squared trace) below which the determinant of the 2×2 Gauss–Newton matrix
+/// counts as zero at the start of [`refine_planar`]: yaw and heading are not both determined.
+const LM_DEGENERATE: f64 = 1e-12;
+
+/// Initial Levenberg–Marquardt damping (relative to the diagonal of `JᵀWJ`).
+const LM_LAMBDA0: f64 = 1e-3;
+
+/// Damping beyond which [`refine_planar`] gives up (no step lowers the cost).
+const LM_LAMBDA_MAX: f64 = 1e10;
+
+/// Steps shorter than this (radians) end [`refine_planar`]: converged.
+const LM_STEP_TOL: f64 = 1e-12;
+
+/// Most Levenberg–Marquardt trial steps of the refinement in [`PlanarFourPoint::refit`].
+const REFIT_ITERATIONS: usize = 20;
+
+/// The correspondences `(a, b, w)` a refinement uses (positive weights only).
+type Weighted = Vec<(Vector3<f64>, Vector3<f64>, f64)>;
+
+/// The correspondences of `indices` with positive weight, or `None` for bad input (weights of the
+/// wrong length or negative/NaN, an index out of range, a non-finite bearing).
+fn gather_weighted(
+    a: &[Vector3<f64>],
+    b: &[Vector3<f64>],
+    indices: &[usize],
+    weights: Option<&[f64]>,
+) -> Option<Weighted> {
+    if let Some(w) = weights
+        && w.len() != indices.len()
+    {
+        return None;
+    }
+    let mut out = Vec::with_capacity(indices.len());
+    for (k, &i) in indices.iter().enumerate() {
+        let w = match weights {
+            Some(ws) => *ws.get(k)?,
+            None => 1.0,
+        };
+        if !(w.is_finite() && w >= 0.0) {
+            return None;
+        }
+        let (pa, pb) = (a.get(i)?, b.get(i)?);
+        if !pa.iter().chain(pb.iter()).all(|v| v.is_finite()) {
+            return None;
+        }
+        if w > 0.0 {
+            out.push((*pa, *pb, w));
+        }
+    }
+    Some(out)
+}
+
+/// `Σ wᵢ r²ᵢ` (radians²) of [`sampson_bearing_sq`] under `E(θ, φ)`; NaN terms make it infinite.
+fn weighted_cost(points: &Weighted, yaw: f64, heading: f64) -> f64 {
+    let e = essential_of_angles(yaw, heading);
+    let sum: f64 = points
+        .iter()
+        .map(|(a, b, w)| w * sampson_bearing_sq(&e, a, b))
+        .sum();
+    if sum.is_nan() { f64::INFINITY } else { sum }
+}
+
+/// `(JᵀWJ, JᵀWr)` of the signed Sampson residuals at `(θ, φ)`; points without a derivative are
+/// skipped.
+fn normal_equations(points: &Weighted, yaw: f64, heading: f64) -> ([f64; 3], [f64; 2]) {
+    let e = essential_of_angles(yaw, heading);
+    let de = essential_derivatives(yaw, heading);
+    let (mut h, mut g) = ([0.0; 3], [0.0; 2]);
+    for (a, b, w) in points {
+        if let Some((r, j)) = residual_and_gradient(&e, &de, a, b) {
+            h[0] += w * j[0] * j[0];
+            h[1] += w * j[0] * j[1];
+            h[2] += w * j[1] * j[1];
+            g[0] += w * j[0] * r;
+            g[1] += w * j[1] * r;
+        }
+    }
+    (h, g)
+}
+
+/// [`refine_planar`], with `None` when no refinement is possible (bad input, degenerate system).
+fn try_refine_planar(
+    pose: &PlanarPose,
+    a: &[Vector3<f64>],
+    b: &[Vector3<f64>],
+    indices: &[usize],
+    weights: Option<&[f64]>,
+    iterations: usize,
+) -> Option<PlanarPose> {
+    let points = gather_weighted(a, b, indices, weights)?;
+    let (mut yaw, mut heading) = (pose.yaw, pose.heading);
+    if points.len() < 2 || !(yaw.is_finite() && heading.is_finite()) {
+        return None;
+    }
+    let mut cost = weighted_cost(&points, yaw, heading);
+    let (mut h, mut g) = normal_equations(&points, yaw, heading);
+    let trace = h[0] + h[2];
+    let det = h[0] * h[2] - h[1] * h[1];
+    if !(trace.is_finite() && trace > 0.0 && det > LM_DEGENERATE * trace * trace) {
+        return None;
+    }
+    let mut lambda = LM_LAMBDA0;
+    let mut moved = false;
+    for _ in 0..iterations {
+        // Marquardt's scaling of the damping, floored so a vanishing diagonal still damps.
+        let floor = 1e-12 * (h[0] + h[2]);
+        let d0 = h[0] + lambda * h[0].max(floor);
+        let d2 = h[2] + lambda * h[2].max(floor);
+        let det = d0 * d2 - h[1] * h[1];
+        let step = [
+            -(d2 * g[0] - h[1] * g[1]) / det,
+            -(d0 * g[1] - h[1] * g[0]) / det,
+        ];
+        if !(det > 0.0 && step.iter().all(|s| s.is_finite())) {
+            break;
+        }
+        let (ny, nh) = (yaw + step[0], heading + step[1]);
+        let new_cost = weighted_cost(&points, ny, nh);
+        if new_cost < cost {
+            (yaw, heading, cost) = (ny, nh, new_cost);
+            moved = true;
+            lambda = (lambda * 0.1).max(1e-12);
+            if step[0].hypot(step[1]) < LM_STEP_TOL {
+                break;
+            }
+            (h, g) = normal_equations(&points, yaw, heading);
+        } else {
+            if step[0].hypot(step[1]) < LM_STEP_TOL {
+                break;
+            }
+            lambda *= 10.0;
+            if lambda > LM_LAMBDA_MAX {
+                break;
+            }
+        }
+    }
+    if moved {
+        PlanarPose::from_angles(yaw, heading)
+    } else {
+        Some(*pose)
+    }
+}
+
+/// Levenberg–Marquardt refinement of a planar motion over its two parameters, yaw θ and heading φ,
+/// minimising the weighted sum of squared spherical Sampson errors.
+///
+/// Minimises `Σ wᵢ r²ᵢ(θ, φ)` with `r²ᵢ =` [`sampson_bearing_sq`]`(E(θ, φ), aᵢ, bᵢ)` over
+/// `indices`, where `E(θ, φ) = [t(φ)]× R_y(θ)` is the planar essential matrix of
+/// [`PlanarPose::from_angles`] (a 2-DoF parametrisation of the planar essential manifold, unlike the
+/// 4-parameter algebraic fit of [`planar_refit`]). Levenberg–Marquardt (Marquardt 1963) with
+/// analytic Jacobians of the signed residuals `bᵀEa/√D`, Marquardt's diagonal damping, and a step
+/// accepted only when the cost drops. Starts from `pose.yaw`, `pose.heading` (which must equal
+/// `pose.pose.ground_yaw()` / `ground_heading()`); the heading parametrisation keeps the sign of `t`,
+/// so the result stays on the start's cheirality branch.
+///
+/// Arguments: a start `pose`; unit bearings `a`, `b` (same indexing); the correspondences to use
+/// `indices`; optional `weights` (one per entry of `indices`, finite and ≥ 0, `None` = all 1; zero
+/// weights drop points); `iterations`: the most trial steps (accepted or rejected), 10–20 suffice.
+///
+/// Returns the refined pose with `yaw = pose.ground_yaw()`, `heading = pose.ground_heading()` in
+/// (−π, π]. The input `pose` is returned unchanged when no step lowers the cost, and for bad or
+/// degenerate input: weights of the wrong length or a negative/NaN weight, an index out of range, a
+/// non-finite bearing or angle, fewer than two weighted points, or yaw and heading not both
+/// determined (identical correspondences, all points at camera height, …). Never NaN.
+///
+/// Complexity: O(iterations · n) for n = `indices.len()` (≈ 100 flops per point and step).
+///
+/// ```
+/// use nalgebra::Vector3;
+/// use topomap_geometry::planar::{PlanarPose, refine_planar};
+/// let truth = PlanarPose::from_angles(0.4, 1.0).unwrap();
+/// let (r, t) = (truth.pose.rotation, truth.pose.translation.into_inner());
+/// let points: Vec<Vector3<f64>> = (0..20)
+///     .map(|k| {
+///         let az = k as f64 * 0.7;
+///         Vector3::new(5.0 * az.sin(), if k % 2 == 0 { 1.0 } else { -0.8 }, 5.0 * az.cos())
+///     })
+///     .collect();
+/// let a: Vec<_> = points.iter().map(|x| x.normalize()).collect();
+/// let b: Vec<_> = points.iter().map(|x| (r * x + t).normalize()).collect();
+/// let start = PlanarPose::from_angles(0.45, 1.1).unwrap();
+/// let all: Vec<usize> = (0..20).collect();
+/// let p = refine_planar(&start, &a, &b, &all, None, 20);
+/// assert!((p.yaw - 0.4).abs() < 1e-9 && (p.heading - 1.0).abs() < 1e-9);
+/// ```
+pub fn refine_planar(
+    pose: &PlanarPose,
+    a: &[Vector3<f64>],
+    b: &[Vector3<f64>],
+    indices: &[usize],
+    weights: Option<&[f64]>,
+    iterations: usize,
+) -> PlanarPose {
+    try_refine_planar(pose, a, b, indices, weights, iterations).unwrap_or(*pose)
+}
+
 /// The model of [`PlanarFourPoint`]: the planar essential matrix and the planar pose chosen by
 /// cheirality when the model was made (on the minimal sample in `solve`, on the refit set in
 /// `refit`). The residuals use this cached pose to tell points behind the cameras.
@@ -397,7 +682,10 @@ pub struct PlanarModel {
 ///   front). Points whose depths are undetermined (parallel rays, e.g. at infinity) keep their Sampson
 ///   residual; non-finite bearings get `f64::INFINITY`.
 /// - `model_ok`: the oriented epipolar constraint: all sample points in front of both cameras.
-/// - `refit`: [`planar_refit`], decomposed on the refit indices.
+/// - `refit`: up to two models, both decomposed by cheirality on the refit indices: first
+///   [`refine_planar`] (Levenberg–Marquardt on the Sampson errors) started from the current model's
+///   pose, then the linear [`planar_refit`] (the fallback when the refinement is impossible, and a
+///   second candidate for the estimator to score otherwise).
 /// - `to_two_view`: kind [`ModelKind::PlanarEssential`], the matrix, and the pose of
 ///   [`decompose_planar`] over the inliers (the cached pose if no inlier is in front).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -463,16 +751,27 @@ impl MinimalSolver for PlanarFourPoint {
         data: &Correspondences,
         indices: &[usize],
         weights: Option<&[f64]>,
-        _start: &Self::Model,
+        start: &Self::Model,
         out: &mut Vec<PlanarModel>,
     ) {
         let Some((a, b)) = data.bearings() else {
             return;
         };
-        let Some(matrix) = planar_refit(a, b, indices, weights) else {
-            return;
-        };
-        if let Some((pose, _)) = decompose_planar(&matrix, a, b, indices) {
+        if let Some(refined) =
+            try_refine_planar(&start.pose, a, b, indices, weights, REFIT_ITERATIONS)
+        {
+            let e = crate::pose::essential_from_pose(&refined.pose);
+            let n = e.norm();
+            if n.is_finite() && n > 0.0 {
+                let matrix = e / n;
+                if let Some((pose, _)) = decompose_planar(&matrix, a, b, indices) {
+                    out.push(PlanarModel { matrix, pose });
+                }
+            }
+        }
+        if let Some(matrix) = planar_refit(a, b, indices, weights)
+            && let Some((pose, _)) = decompose_planar(&matrix, a, b, indices)
+        {
             out.push(PlanarModel { matrix, pose });
         }
     }
@@ -861,12 +1160,15 @@ mod tests {
             let all: Vec<usize> = (0..50).collect();
             let mut refits = Vec::new();
             solver.refit(&data, &all, None, m, &mut refits);
-            assert_eq!(refits.len(), 1);
-            let tv = solver.to_two_view(&refits[0], &data, &all);
-            assert_eq!(tv.kind, ModelKind::PlanarEssential);
-            assert!((tv.matrix.norm() - 1.0).abs() < 1e-12);
-            let h = tv.ground_heading().expect("pose");
-            assert!(wrap(h - heading).abs() < 1e-9);
+            // The refined model and the linear one.
+            assert_eq!(refits.len(), 2);
+            for r in &refits {
+                let tv = solver.to_two_view(r, &data, &all);
+                assert_eq!(tv.kind, ModelKind::PlanarEssential);
+                assert!((tv.matrix.norm() - 1.0).abs() < 1e-12);
+                let h = tv.ground_heading().expect("pose");
+                assert!(wrap(h - heading).abs() < 1e-9);
+            }
         }
     }
 
@@ -949,5 +1251,377 @@ mod tests {
         PlanarFourPoint.solve(&data, &[0, 1, 2, 60], &mut models);
         PlanarFourPoint.refit(&data, &[0, 1, 2, 3, 4, 5], None, &start, &mut models);
         assert!(models.is_empty());
+    }
+
+    /// Absolute yaw and heading errors (radians) of `pp` against the truth.
+    fn angle_errors(pp: &PlanarPose, yaw: f64, heading: f64) -> (f64, f64) {
+        (wrap(pp.yaw - yaw).abs(), wrap(pp.heading - heading).abs())
+    }
+
+    fn median(v: &[f64]) -> f64 {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    }
+
+    /// The linear refit over all points of `sc`, decomposed by cheirality.
+    fn linear(sc: &Scene) -> PlanarPose {
+        let all: Vec<usize> = (0..sc.a.len()).collect();
+        let e = planar_refit(&sc.a, &sc.b, &all, None).expect("solution");
+        decompose_planar(&e, &sc.a, &sc.b, &all)
+            .expect("decomposition")
+            .0
+    }
+
+    #[test]
+    fn from_angles_follows_ground_yaw_and_heading() {
+        let mut rng = ChaCha8Rng::seed_from_u64(20);
+        for k in 0..200 {
+            let (yaw, heading, planted) = random_pose(&mut rng);
+            // Angles outside (−π, π] are wrapped.
+            let shift = 2.0 * PI * (k % 3) as f64 - 2.0 * PI;
+            let pp = PlanarPose::from_angles(yaw + shift, heading - shift).expect("pose");
+            assert_eq!(pp.yaw, pp.pose.ground_yaw());
+            assert_eq!(pp.heading, pp.pose.ground_heading());
+            assert!(pp.yaw > -PI && pp.yaw <= PI && pp.heading > -PI && pp.heading <= PI);
+            assert!(wrap(pp.yaw - yaw).abs() < 1e-12, "yaw {} vs {yaw}", pp.yaw);
+            assert!(wrap(pp.heading - heading).abs() < 1e-12);
+            assert!(pp.pose.rotation_error(&planted) < 1e-12);
+            assert!(pp.pose.translation_error(&planted) < 1e-12);
+            assert!(pp.pose.translation.y.abs() < 1e-15);
+            assert!((yaw_from_rotation(&pp.pose.rotation) - pp.yaw).abs() < 1e-15);
+            // E(θ, φ) is [t]×R of that pose.
+            let e = crate::pose::essential_from_pose(&pp.pose);
+            assert!((essential_of_angles(yaw, heading) - e).norm() < 1e-12);
+        }
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(PlanarPose::from_angles(bad, 0.0).is_none());
+            assert!(PlanarPose::from_angles(0.0, bad).is_none());
+        }
+    }
+
+    #[test]
+    fn analytic_jacobian_matches_central_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let signed = |y: f64, h: f64, a: &Vector3<f64>, b: &Vector3<f64>| {
+            let e = essential_of_angles(y, h);
+            let de = essential_derivatives(y, h);
+            residual_and_gradient(&e, &de, a, b).expect("residual").0
+        };
+        let mut checked = 0;
+        for _ in 0..20 {
+            let (yaw, heading, pose) = random_pose(&mut rng);
+            let sc = scene(&mut rng, pose, 30, 0.02);
+            let (y, h) = (yaw + 0.05, heading - 0.1);
+            let e = essential_of_angles(y, h);
+            let de = essential_derivatives(y, h);
+            for (a, b) in sc.a.iter().zip(&sc.b) {
+                let (r, j) = residual_and_gradient(&e, &de, a, b).expect("residual");
+                let s = sampson_bearing_sq(&e, a, b);
+                assert!((r * r - s).abs() <= 1e-12 * s.max(1e-12));
+                let d = 1e-6;
+                let jy = (signed(y + d, h, a, b) - signed(y - d, h, a, b)) / (2.0 * d);
+                let jh = (signed(y, h + d, a, b) - signed(y, h - d, a, b)) / (2.0 * d);
+                assert!((jy - j[0]).abs() < 1e-7, "∂r/∂θ {} vs {jy}", j[0]);
+                assert!((jh - j[1]).abs() < 1e-7, "∂r/∂φ {} vs {jh}", j[1]);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 600);
+    }
+
+    #[test]
+    fn refine_noise_free_recovers_truth_from_far_start() {
+        // Start 10° off in yaw and 20° in heading: converges to the planted motion.
+        let mut rng = ChaCha8Rng::seed_from_u64(22);
+        for _ in 0..100 {
+            let (yaw, heading, pose) = random_pose(&mut rng);
+            let sc = scene(&mut rng, pose, 50, 0.0);
+            let all: Vec<usize> = (0..50).collect();
+            let start =
+                PlanarPose::from_angles(yaw + 10f64.to_radians(), heading - 20f64.to_radians())
+                    .expect("pose");
+            let p = refine_planar(&start, &sc.a, &sc.b, &all, None, 30);
+            let (ey, eh) = angle_errors(&p, yaw, heading);
+            assert!(ey < 1e-9 && eh < 1e-9, "errors {ey:e}, {eh:e}");
+            assert_eq!(p.yaw, p.pose.ground_yaw());
+            assert_eq!(p.heading, p.pose.ground_heading());
+        }
+    }
+
+    /// A scene like the verifier's cylindrical panoramas: points at horizontal distance 1–8 m and
+    /// 1.5 m below to 1 m above the camera (many near the horizon, where the linear fit's algebraic
+    /// error is small), a baseline of 0.75 m.
+    fn panorama_scene(rng: &mut ChaCha8Rng, pose: RelativePose, n: usize, sigma: f64) -> Scene {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        while a.len() < n {
+            let az = rng.random_range(0.0..2.0 * PI);
+            let r = rng.random_range(1.0..8.0);
+            let x = Vector3::new(r * az.sin(), rng.random_range(-1.5..1.0), r * az.cos());
+            let xb = pose.rotation * x + pose.translation.into_inner() * 0.75;
+            a.push(noisy(rng, x.normalize(), sigma));
+            b.push(noisy(rng, xb.normalize(), sigma));
+        }
+        Scene { pose, a, b }
+    }
+
+    type SceneFn = fn(&mut ChaCha8Rng, RelativePose, usize, f64) -> Scene;
+
+    /// Per seed: (refined yaw error, refined heading error, linear yaw error, linear heading error,
+    /// refined cost, linear cost) on 200 points with σ = 0.001 rad. The refinement starts from
+    /// `start(yaw, heading, linear)`.
+    fn compare_with_linear(
+        make: SceneFn,
+        seeds: std::ops::Range<u64>,
+        start: impl Fn(f64, f64, &PlanarPose) -> PlanarPose,
+    ) -> Vec<[f64; 6]> {
+        seeds
+            .map(|seed| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let (yaw, heading, pose) = random_pose(&mut rng);
+                let sc = make(&mut rng, pose, 200, 0.001);
+                let all: Vec<usize> = (0..200).collect();
+                let lin = linear(&sc);
+                let p = refine_planar(&start(yaw, heading, &lin), &sc.a, &sc.b, &all, None, 20);
+                let (ey, eh) = angle_errors(&p, yaw, heading);
+                let (fy, fh) = angle_errors(&lin, yaw, heading);
+                let points = gather_weighted(&sc.a, &sc.b, &all, None).expect("points");
+                let cost = |q: &PlanarPose| weighted_cost(&points, q.yaw, q.heading);
+                [ey, eh, fy, fh, cost(&p), cost(&lin)]
+            })
+            .collect()
+    }
+
+    fn column_median(rows: &[[f64; 6]], k: usize) -> f64 {
+        median(&rows.iter().map(|r| r[k]).collect::<Vec<_>>())
+    }
+
+    #[test]
+    fn refine_from_perturbed_start_lowers_cost_and_median_yaw_error() {
+        // 200 points, bearing noise σ = 0.001 rad, start 2° off in yaw and 5° in heading, 50 seeds.
+        // Measured (both scenes): worst refined error 1.9e-3 rad; the refined pose at least as close
+        // to the truth as planar_refit (in max(yaw error, heading error)) on 31/50 (wide scene) and
+        // 32/50 (panorama scene) seeds; lower Sampson cost on 50/50.
+        // Asserted: errors < 3e-3 rad, at least as close on ≥ 25/50, cost never higher, median
+        // yaw error lower.
+        let scenes: [(&str, SceneFn); 2] = [("wide", scene), ("panorama", panorama_scene)];
+        for (name, make) in scenes {
+            let rows = compare_with_linear(make, 1000..1050, |yaw, heading, _| {
+                PlanarPose::from_angles(yaw + 2f64.to_radians(), heading + 5f64.to_radians())
+                    .expect("pose")
+            });
+            let closer = rows
+                .iter()
+                .filter(|r| r[0].max(r[1]) <= r[2].max(r[3]))
+                .count();
+            let worst = rows.iter().map(|r| r[0].max(r[1])).fold(0.0, f64::max);
+            eprintln!(
+                "{name}, 50 seeds: refine_planar median yaw {:.2e} heading {:.2e}, planar_refit \
+                 median yaw {:.2e} heading {:.2e} rad; refined at least as close on {closer}/50; \
+                 worst refined {worst:.2e}",
+                column_median(&rows, 0),
+                column_median(&rows, 1),
+                column_median(&rows, 2),
+                column_median(&rows, 3),
+            );
+            assert!(worst < 3e-3, "{name}: worst refined error {worst:e}");
+            assert!(
+                closer >= 25,
+                "{name}: at least as close on only {closer}/50 seeds"
+            );
+            for r in &rows {
+                assert!(
+                    r[4] <= r[5],
+                    "{name}: refined cost {} > linear {}",
+                    r[4],
+                    r[5]
+                );
+            }
+            assert!(column_median(&rows, 0) < column_median(&rows, 2));
+        }
+    }
+
+    #[test]
+    fn refine_median_errors_below_linear_refit_over_100_seeds() {
+        // Measurement over 100 seeds (200 points, σ = 0.001 rad), started from the linear refit
+        // itself, as in the robust estimator's refit. Asserted: median yaw and heading errors not
+        // above the linear ones.
+        let scenes: [(&str, SceneFn); 2] = [("wide", scene), ("panorama", panorama_scene)];
+        for (name, make) in scenes {
+            let rows = compare_with_linear(make, 2000..2100, |_, _, lin| *lin);
+            let m = [0, 1, 2, 3].map(|k| column_median(&rows, k));
+            eprintln!(
+                "{name}, 100 seeds: refine_planar median yaw {:.2e} heading {:.2e}, planar_refit \
+                 median yaw {:.2e} heading {:.2e} rad",
+                m[0], m[1], m[2], m[3]
+            );
+            assert!(m[0] <= m[2] && m[1] <= m[3], "{name}: medians {m:?}");
+        }
+    }
+    #[test]
+    fn refine_ignores_zero_weight_outliers() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let (yaw, heading, pose) = random_pose(&mut rng);
+        let mut sc = scene(&mut rng, pose, 40, 0.0);
+        let mut w = vec![1.0; 40];
+        for (b, w) in sc.b.iter_mut().zip(w.iter_mut()).take(10) {
+            *b = Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)).normalize();
+            *w = 0.0;
+        }
+        let all: Vec<usize> = (0..40).collect();
+        let start = PlanarPose::from_angles(yaw - 0.03, heading + 0.08).expect("pose");
+        let spoiled = refine_planar(&start, &sc.a, &sc.b, &all, None, 30);
+        let (ey, eh) = angle_errors(&spoiled, yaw, heading);
+        assert!(ey.max(eh) > 1e-6, "outliers must matter unweighted");
+        let p = refine_planar(&start, &sc.a, &sc.b, &all, Some(&w), 30);
+        let (ey, eh) = angle_errors(&p, yaw, heading);
+        assert!(ey < 1e-9 && eh < 1e-9, "errors {ey:e}, {eh:e}");
+        // The same as leaving the outliers out.
+        let q = refine_planar(&start, &sc.a, &sc.b, &all[10..], None, 30);
+        assert!((p.yaw - q.yaw).abs() < 1e-12 && (p.heading - q.heading).abs() < 1e-12);
+    }
+
+    #[test]
+    fn refine_bad_or_degenerate_input_leaves_pose_unchanged() {
+        let mut rng = ChaCha8Rng::seed_from_u64(24);
+        let (yaw, heading, pose) = random_pose(&mut rng);
+        let sc = scene(&mut rng, pose, 30, 0.001);
+        let all: Vec<usize> = (0..30).collect();
+        let start = PlanarPose::from_angles(yaw + 0.02, heading - 0.05).expect("pose");
+        let w = vec![1.0; 30];
+        let unchanged = |p: PlanarPose| assert_eq!(p, start);
+        // Wrong-length, negative or NaN weights; indices out of range; too few points; no steps.
+        unchanged(refine_planar(&start, &sc.a, &sc.b, &all, Some(&w[1..]), 20));
+        let mut bad_w = w.clone();
+        bad_w[3] = -1.0;
+        unchanged(refine_planar(&start, &sc.a, &sc.b, &all, Some(&bad_w), 20));
+        bad_w[3] = f64::NAN;
+        unchanged(refine_planar(&start, &sc.a, &sc.b, &all, Some(&bad_w), 20));
+        unchanged(refine_planar(
+            &start,
+            &sc.a,
+            &sc.b,
+            &[0, 1, 2, 30],
+            None,
+            20,
+        ));
+        unchanged(refine_planar(&start, &sc.a, &sc.b, &[], None, 20));
+        unchanged(refine_planar(&start, &sc.a, &sc.b, &[7], None, 20));
+        unchanged(refine_planar(
+            &start,
+            &sc.a,
+            &sc.b,
+            &all,
+            Some(&[0.0; 30]),
+            20,
+        ));
+        unchanged(refine_planar(&start, &sc.a, &sc.b, &all, None, 0));
+        // Non-finite bearings or start angles.
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut a = sc.a.clone();
+            a[4].y = bad;
+            unchanged(refine_planar(&start, &a, &sc.b, &all, None, 20));
+            let mut s = start;
+            s.heading = bad;
+            let p = refine_planar(&s, &sc.a, &sc.b, &all, None, 20);
+            assert_eq!((p.yaw, p.pose), (s.yaw, s.pose));
+            assert_eq!(p.heading.to_bits(), bad.to_bits());
+        }
+        // Identical correspondences, and points at camera height (no equation): degenerate.
+        let p = Vector3::new(0.3, 0.4, 0.5).normalize();
+        let q = Vector3::new(-0.2, 0.5, 0.6).normalize();
+        unchanged(refine_planar(
+            &start,
+            &[p; 10],
+            &[q; 10],
+            &all[..10],
+            None,
+            20,
+        ));
+        let h: Vec<Vector3<f64>> = (0..10)
+            .map(|k| {
+                let az = k as f64;
+                Vector3::new(az.sin(), 0.0, az.cos())
+            })
+            .collect();
+        unchanged(refine_planar(&start, &h, &h, &all[..10], None, 20));
+        // At the optimum already: no step lowers the cost, the pose stays.
+        let opt = refine_planar(&start, &sc.a, &sc.b, &all, None, 50);
+        assert_ne!(opt, start);
+        let again = refine_planar(&opt, &sc.a, &sc.b, &all, None, 50);
+        assert!((again.yaw - opt.yaw).abs() < 1e-12 && (again.heading - opt.heading).abs() < 1e-12);
+    }
+
+    #[test]
+    fn refine_never_nan_on_random_bearings() {
+        // Pure outliers and random starts: the result is finite, with consistent angles.
+        let mut rng = ChaCha8Rng::seed_from_u64(25);
+        let mut rand_unit =
+            |rng: &mut ChaCha8Rng| Vector3::new(gauss(rng), gauss(rng), gauss(rng)).normalize();
+        for _ in 0..100 {
+            let a: Vec<_> = (0..20).map(|_| rand_unit(&mut rng)).collect();
+            let b: Vec<_> = (0..20).map(|_| rand_unit(&mut rng)).collect();
+            let (yaw, heading, _) = random_pose(&mut rng);
+            let start = PlanarPose::from_angles(yaw, heading).expect("pose");
+            let idx: Vec<usize> = (0..20).collect();
+            let p = refine_planar(&start, &a, &b, &idx, None, 30);
+            assert!(p.yaw.is_finite() && p.heading.is_finite());
+            assert!(p.pose.rotation.matrix().iter().all(|v| v.is_finite()));
+            assert_eq!(p.yaw, p.pose.ground_yaw());
+            assert_eq!(p.heading, p.pose.ground_heading());
+        }
+    }
+
+    #[test]
+    fn refit_pushes_refined_model_first_then_linear_one() {
+        let mut rng = ChaCha8Rng::seed_from_u64(26);
+        let solver = PlanarFourPoint;
+        for _ in 0..20 {
+            let (_, _, pose) = random_pose(&mut rng);
+            let sc = scene(&mut rng, pose, 100, 0.001);
+            let data = correspondences(&sc);
+            let all: Vec<usize> = (0..100).collect();
+            let mut models = Vec::new();
+            solver.solve(&data, &distinct4(&mut rng, 100), &mut models);
+            let Some(start) = models.first().copied() else {
+                continue;
+            };
+            let mut refits = Vec::new();
+            solver.refit(&data, &all, None, &start, &mut refits);
+            assert_eq!(refits.len(), 2);
+            let cost = |m: &PlanarModel| -> f64 {
+                let mut r = vec![0.0; 100];
+                solver.residuals(m, &data, &mut r);
+                r.iter().map(|x| x.min(1e-4)).sum()
+            };
+            for m in &refits {
+                assert!((m.matrix.norm() - 1.0).abs() < 1e-12);
+                assert_eq!(m.pose.yaw, m.pose.pose.ground_yaw());
+                assert_eq!(m.pose.heading, m.pose.pose.ground_heading());
+                let e = crate::pose::essential_from_pose(&m.pose.pose);
+                assert!(sign_free_distance(&m.matrix, &e) < 1e-12);
+                // Cheirality: the cached pose has (nearly) every point in front.
+                let (_, count) = decompose_planar(&m.matrix, &sc.a, &sc.b, &all).expect("pose");
+                assert!(count > 95);
+                assert!(solver.model_ok(m, &data, &all[..50]) || count < 100);
+            }
+            // The refined model comes first and fits at least as well.
+            assert!(cost(&refits[0]) <= cost(&refits[1]) * (1.0 + 1e-9));
+            // Bad start: the linear refit alone (fallback).
+            let mut bad = start;
+            bad.pose.yaw = f64::NAN;
+            let mut fallback = Vec::new();
+            solver.refit(&data, &all, None, &bad, &mut fallback);
+            assert_eq!(fallback, vec![refits[1]]);
+            // Wrong-length weights: neither refit is possible.
+            let mut none = Vec::new();
+            solver.refit(&data, &all, Some(&[1.0; 3]), &start, &mut none);
+            assert!(none.is_empty());
+        }
     }
 }

@@ -53,6 +53,6 @@ pub use mestimator::{HuberParams, irls_huber};
 pub use ransac::{RansacOutput, RansacParams, ransac};
 pub use sigma::{sigma_global, sigma_mad, survivors};
 pub use verifier::{
-    RansacVerifier, VERIFIER_NAMES, VerifierParams, eight_point, eight_point_essential, five_point,
-    homography, planar, verifier_by_name,
+    RansacVerifier, ScoreKind, VERIFIER_NAMES, VerifierParams, eight_point, eight_point_essential,
+    five_point, homography, planar, verifier_by_name,
 };

@@ -46,9 +46,20 @@ pub const VERIFIER_NAMES: [&str; 5] = [
     "five-point",
 ];
 
+/// What [`Verification::score`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScoreKind {
+    /// The MSAC score `Σ max(0, 1 − r²/t²)` of the final model (in `[0, n]`).
+    Msac,
+    /// The number of inliers (the image-collections paper's geometric score).
+    InlierCount,
+}
+
 /// Parameters of a [`RansacVerifier`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VerifierParams {
+    /// What the verification's score is.
+    pub score: ScoreKind,
     /// The RANSAC stage.
     pub ransac: RansacParams,
     /// Huber IRLS after RANSAC (`None` = off).
@@ -64,6 +75,7 @@ pub struct VerifierParams {
 impl Default for VerifierParams {
     fn default() -> Self {
         VerifierParams {
+            score: ScoreKind::Msac,
             ransac: RansacParams {
                 threshold_px: EPIPOLAR_THRESHOLD_PX,
                 ..Default::default()
@@ -96,7 +108,9 @@ impl VerifierParams {
 /// A robust verifier: seeded RANSAC (MSAC, LO) over a minimal solver, optional Huber IRLS, then the
 /// outcome (degeneracy tests).
 ///
-/// The score of a verification is the MSAC score `Σ max(0, 1 − r²/t²)` of the final model.
+/// The score of a verification is the MSAC score `Σ max(0, 1 − r²/t²)` of the final model, or the
+/// inlier count ([`ScoreKind`]; the homography verifier's default, as in the image-collections
+/// paper).
 #[derive(Debug, Clone)]
 pub struct RansacVerifier<S> {
     name: String,
@@ -143,9 +157,13 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             model = irls_huber(solver, data, &model, t2.sqrt(), h);
         }
         let mut r2 = vec![0.0; n];
-        let score = score_all(solver, &model, data, t2, &mut r2);
+        let msac = score_all(solver, &model, data, t2, &mut r2);
         let inliers: Vec<bool> = r2.iter().map(|&x| x < t2).collect();
         let indices: Vec<usize> = (0..n).filter(|&i| inliers[i]).collect();
+        let score = match self.params.score {
+            ScoreKind::Msac => msac,
+            ScoreKind::InlierCount => indices.len() as f64,
+        };
         let two_view = solver.to_two_view(&model, data, &indices);
         let to_px = match solver.space() {
             Space::Pixels => 1.0,
@@ -241,13 +259,14 @@ pub fn planar() -> RansacVerifier<PlanarFourPoint> {
     build("planar", PlanarFourPoint, VerifierParams::default())
 }
 
-/// Default parameters of the homography verifier: a loose threshold, score = inliers.
+/// Default parameters of the homography verifier: a loose threshold, score = inlier count.
 pub fn homography_params() -> VerifierParams {
     VerifierParams {
         ransac: RansacParams {
             threshold_px: HOMOGRAPHY_THRESHOLD_PX,
             ..Default::default()
         },
+        score: ScoreKind::InlierCount,
         detect_degeneracy: false,
         ..Default::default()
     }
@@ -290,6 +309,22 @@ mod tests {
         assert!(VerifierParams::default().check().is_ok());
         assert!(eight_point_params().check().is_ok());
         assert!(homography_params().check().is_ok());
+    }
+
+    #[test]
+    fn homography_score_is_inlier_count() {
+        use nalgebra::Point2;
+        let a: Vec<Point2<f64>> = (0..30)
+            .map(|i| Point2::new((i * 37 % 101) as f64 * 5.0, (i * 53 % 97) as f64 * 4.0))
+            .collect();
+        let b: Vec<Point2<f64>> = a
+            .iter()
+            .map(|p| Point2::new(p.x + 3.0, p.y - 2.0))
+            .collect();
+        let data = Correspondences::from_pixels(a, b).unwrap();
+        let v = homography().run(&data, 5).unwrap();
+        assert_eq!(v.score, v.n_inliers() as f64);
+        assert_eq!(v.n_inliers(), 30);
     }
 
     #[test]
