@@ -2,11 +2,14 @@
 //! contract (see `topomap_traits::camera`), input strategies, and the [`camera_conformance!`](crate::camera_conformance)
 //! macro that turns them into tests for any camera.
 //!
-//! ```ignore
-//! // tests/conformance_camera.rs of a crate that implements CameraModel:
-//! topomap_conformance::camera_conformance!(my_camera, my_crate::MyCamera::new(640, 480));
+//! ```no_run
+//! // tests/conformance_camera.rs of a crate that implements CameraModel (here the suite's own
+//! // synthetic pinhole stands in for yours):
+//! use topomap_conformance::scene::SyntheticPinhole;
+//! topomap_conformance::camera_conformance!(my_camera, SyntheticPinhole::STANDARD);
 //! // A camera with a limited field of view can also check that it sees nothing where it is blind:
-//! topomap_conformance::camera_conformance!(my_pinhole, my_crate::Pin::new(), blind = |d| d.z <= 0.0);
+//! topomap_conformance::camera_conformance!(my_pinhole, SyntheticPinhole::STANDARD, blind = |d| d.z <= 0.0);
+//! # fn main() {}
 //! ```
 //!
 //! The property functions take the camera as `&dyn CameraModel` and return

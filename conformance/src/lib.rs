@@ -20,13 +20,27 @@
 //! Add `topomap-conformance` to your `[dev-dependencies]` and write one file,
 //! `tests/conformance.rs`:
 //!
-//! ```ignore
+//! ```no_run
+//! use topomap_conformance::topomap_traits::{Correspondences, Result, Space, Verification, Verifier};
 //! use topomap_conformance::verifier::VerifierBounds;
+//!
+//! /// Your verifier (here a stand-in that finds nothing).
+//! #[derive(Debug)]
+//! struct MyFivePoint;
+//!
+//! impl Verifier for MyFivePoint {
+//!     fn name(&self) -> &str { "my-five-point" }
+//!     fn space(&self) -> Space { Space::Bearings }
+//!     fn min_correspondences(&self) -> usize { 5 }
+//!     fn verify(&self, data: &Correspondences, _seed: u64) -> Result<Verification> {
+//!         Ok(Verification::degenerate(data.len(), 0))
+//!     }
+//! }
 //!
 //! // One module of tests per verifier: the expression makes the verifier, the bounds say which
 //! // scene it is tested on and how accurate it must be there.
-//! topomap_conformance::verifier_conformance!(my_five_point, my_crate::MyFivePoint::default(),
-//!     VerifierBounds::five_point());
+//! topomap_conformance::verifier_conformance!(my_five_point, MyFivePoint, VerifierBounds::five_point());
+//! # fn main() {}
 //! ```
 //!
 //! `cargo test --release` then runs every property. Proptest cases default to 32 per property
