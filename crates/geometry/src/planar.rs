@@ -1561,7 +1561,7 @@ mod tests {
     fn refine_never_nan_on_random_bearings() {
         // Pure outliers and random starts: the result is finite, with consistent angles.
         let mut rng = ChaCha8Rng::seed_from_u64(25);
-        let mut rand_unit =
+        let rand_unit =
             |rng: &mut ChaCha8Rng| Vector3::new(gauss(rng), gauss(rng), gauss(rng)).normalize();
         for _ in 0..100 {
             let a: Vec<_> = (0..20).map(|_| rand_unit(&mut rng)).collect();
