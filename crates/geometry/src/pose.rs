@@ -79,10 +79,88 @@ pub fn in_front(
     matches!(depths(rotation, t, a, b), Some((la, lb)) if la > 0.0 && lb > 0.0)
 }
 
+/// The four `(R, t)` candidates of an essential matrix in closed form, without an SVD (Horn 1990):
+/// with `E` scaled to `‖E‖_F = √2` and `t` its unit left null vector (`tᵀE = 0`, the longest cross
+/// product of two columns), `R = cof(E) ∓ [t]× E` and `t → ±t`. Exact for an exact essential
+/// matrix; for a merely near-essential one the rotations are close to orthonormal, which is enough
+/// for cheirality counting. `None` for a zero, non-finite or rank-1 matrix.
+///
+/// Cost: ~100 flops (an SVD is ~20× more).
+pub fn decompose_essential_closed_form(
+    e: &Matrix3<f64>,
+) -> Option<[(Matrix3<f64>, Vector3<f64>); 4]> {
+    let norm = e.norm();
+    if !(norm.is_finite() && norm > 0.0) {
+        return None;
+    }
+    let e = e * (std::f64::consts::SQRT_2 / norm);
+    let (c0, c1, c2) = (e.column(0), e.column(1), e.column(2));
+    let crosses = [c0.cross(&c1), c0.cross(&c2), c1.cross(&c2)];
+    let t = crosses
+        .into_iter()
+        .max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+    let tn = t.norm();
+    if !(tn > 1e-12) {
+        return None;
+    }
+    let t = t / tn;
+    // cof(E)ᵢⱼ: for a 3×3 matrix the cofactor matrix is built from cross products of columns.
+    let cof = Matrix3::from_columns(&[c1.cross(&c2), c2.cross(&c0), c0.cross(&c1)]);
+    let tx_e = skew(&t) * e;
+    let r1 = cof - tx_e;
+    let r2 = cof + tx_e;
+    Some([(r1, t), (r1, -t), (r2, t), (r2, -t)])
+}
+
+/// The rotation nearest a near-orthonormal matrix, by Gram–Schmidt on its columns (exact to
+/// rounding when `m` is orthonormal to ~1e-8, which the callers guarantee). `None` when the columns
+/// are degenerate.
+fn orthonormalize(m: &Matrix3<f64>) -> Option<Rotation3<f64>> {
+    let c0 = m.column(0).into_owned();
+    let c1 = m.column(1).into_owned();
+    let n0 = c0.norm();
+    if !(n0 > 1e-12) {
+        return None;
+    }
+    let x = c0 / n0;
+    let y = c1 - x * x.dot(&c1);
+    let ny = y.norm();
+    if !(ny > 1e-12) {
+        return None;
+    }
+    let y = y / ny;
+    let z = x.cross(&y);
+    let r = Matrix3::from_columns(&[x, y, z]);
+    r.iter()
+        .all(|v| v.is_finite())
+        .then(|| Rotation3::from_matrix_unchecked(r))
+}
+
+/// Depths with a rotation given as a (near-orthonormal) matrix; see [`depths`].
+fn depths_m(
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+) -> Option<(f64, f64)> {
+    let u = r * a;
+    let u = u / u.norm();
+    let uw = u.dot(b);
+    let det = 1.0 - uw * uw;
+    if !(det > 1e-12) {
+        return None;
+    }
+    let ru = -u.dot(t);
+    let rb = b.dot(t);
+    Some(((ru + uw * rb) / det, (rb + uw * ru) / det))
+}
+
 /// The decomposition of `e` with the most of `indices` in front of both cameras, and that count.
 ///
 /// Ties go to the first candidate in [`decompose_essential`]'s order. `None` when `e` is not finite
-/// or zero, or no candidate has a point in front. Cost: one SVD + 4·|indices| depth solves.
+/// or zero, or no candidate has a point in front. The candidates come from the closed form
+/// ([`decompose_essential_closed_form`]) when `e` is (numerically) essential, else from the SVD; the
+/// returned rotation is orthonormal either way. Cost: 4·|indices| depth solves.
 pub fn pose_from_essential(
     e: &Matrix3<f64>,
     a: &[Vector3<f64>],
@@ -92,26 +170,42 @@ pub fn pose_from_essential(
     if !e.iter().all(|v| v.is_finite()) || e.norm() == 0.0 {
         return None;
     }
-    let mut best: Option<(RelativePose, usize)> = None;
-    for (r, t) in decompose_essential(e) {
+    // Essential test: 2 E Eᵀ E − tr(E Eᵀ) E = 0 (relative to ‖E‖³).
+    let n = e.norm();
+    let eet = e * e.transpose();
+    let essential_residual = (2.0 * eet * e - eet.trace() * e).norm() / (n * n * n);
+    let candidates: [(Matrix3<f64>, Vector3<f64>); 4] = match (essential_residual < 1e-6)
+        .then(|| decompose_essential_closed_form(e))
+        .flatten()
+    {
+        Some(c) => c,
+        None => decompose_essential(e).map(|(r, t)| (*r.matrix(), t.into_inner())),
+    };
+    let mut best: Option<(usize, usize)> = None;
+    for (k, (r, t)) in candidates.iter().enumerate() {
         let count = indices
             .iter()
             .filter(|&&i| match (a.get(i), b.get(i)) {
-                (Some(ai), Some(bi)) => in_front(&r, &t, ai, bi),
+                (Some(ai), Some(bi)) => {
+                    matches!(depths_m(r, t, ai, bi), Some((la, lb)) if la > 0.0 && lb > 0.0)
+                }
                 _ => false,
             })
             .count();
-        if count > 0 && best.as_ref().is_none_or(|(_, c)| count > *c) {
-            best = Some((
-                RelativePose {
-                    rotation: r,
-                    translation: t,
-                },
-                count,
-            ));
+        if count > 0 && best.is_none_or(|(_, c)| count > c) {
+            best = Some((k, count));
         }
     }
-    best
+    let (k, count) = best?;
+    let (r, t) = candidates[k];
+    let rotation = orthonormalize(&r)?;
+    Some((
+        RelativePose {
+            rotation,
+            translation: Unit::new_normalize(t),
+        },
+        count,
+    ))
 }
 
 #[cfg(test)]
@@ -164,6 +258,27 @@ mod tests {
             assert!(found.rotation_error(&pose) < 1e-9);
             assert!(found.translation_error(&pose) < 1e-9);
         }
+    }
+
+    #[test]
+    fn closed_form_decomposition_matches_svd() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..200 {
+            let pose = random_pose(&mut rng);
+            let e = essential_from_pose(&pose) * rng.random_range(-3.0..3.0);
+            let cands = decompose_essential_closed_form(&e).unwrap();
+            // The planted rotation and translation are among the four candidates.
+            let found = cands.iter().any(|(r, t)| {
+                (r - pose.rotation.matrix()).norm() < 1e-9
+                    && (t - pose.translation.into_inner()).norm() < 1e-9
+            });
+            assert!(found);
+            for (r, _) in &cands {
+                assert!((r * r.transpose() - Matrix3::identity()).norm() < 1e-9);
+                assert!((r.determinant() - 1.0).abs() < 1e-9);
+            }
+        }
+        assert!(decompose_essential_closed_form(&Matrix3::zeros()).is_none());
     }
 
     #[test]

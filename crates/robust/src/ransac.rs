@@ -28,6 +28,10 @@ pub struct RansacParams {
     /// Local optimization: non-minimal refits on the inliers each time a new best model is found
     /// (0 = plain MSAC).
     pub lo_steps: usize,
+    /// Wald's sequential probability ratio test (Matas & Chum): stop evaluating a hypothesis as
+    /// soon as its run of outliers makes it unlikely to be good. Much faster at high outlier rates;
+    /// it rejects a good hypothesis with a small probability, which the stopping rule accounts for.
+    pub sprt: bool,
 }
 
 impl Default for RansacParams {
@@ -38,6 +42,7 @@ impl Default for RansacParams {
             max_iterations: DEFAULT_MAX_ITERATIONS,
             min_iterations: 0,
             lo_steps: DEFAULT_LO_STEPS,
+            sprt: true,
         }
     }
 }
@@ -134,21 +139,119 @@ pub fn check_data<S: MinimalSolver>(
     Ok(())
 }
 
-/// MSAC score of `model`, or `None` as soon as it cannot beat `best` (early bail-out).
+/// Cost of solving one sample, in residual evaluations (Matas & Chum's `t_M`).
+const SPRT_MODEL_COST: f64 = 200.0;
+/// Initial (conservative) inlier ratio assumed by the SPRT.
+const SPRT_EPSILON0: f64 = 0.1;
+/// Initial probability that a point is consistent with a bad model.
+const SPRT_DELTA0: f64 = 0.05;
+
+/// State of Wald's sequential probability ratio test inside RANSAC (Matas & Chum, "Randomized
+/// RANSAC with sequential probability ratio test", ICCV 2005).
+#[derive(Debug, Clone)]
+struct Sprt {
+    /// Probability that a point is an inlier of a good model (the best model's inlier ratio).
+    epsilon: f64,
+    /// Probability that a point is consistent with a bad model (estimated from rejected models).
+    delta: f64,
+    /// Decision threshold on the likelihood ratio.
+    a: f64,
+    /// Likelihood-ratio factors for an inlier and an outlier.
+    up_inlier: f64,
+    up_outlier: f64,
+    /// Running estimate of δ: consistent points and tested points of rejected models.
+    rejected_consistent: f64,
+    rejected_tested: f64,
+    models_per_sample: f64,
+}
+
+impl Sprt {
+    fn new(models_per_sample: f64) -> Self {
+        let mut s = Sprt {
+            epsilon: SPRT_EPSILON0,
+            delta: SPRT_DELTA0,
+            a: 0.0,
+            up_inlier: 0.0,
+            up_outlier: 0.0,
+            rejected_consistent: 0.0,
+            rejected_tested: 0.0,
+            models_per_sample,
+        };
+        s.update();
+        s
+    }
+
+    /// Recomputes the threshold `A` (the fixed point of `A = t_M·C/m_S + 1 + ln A`) and the factors.
+    fn update(&mut self) {
+        let (e, d) = (self.epsilon, self.delta);
+        let c = (1.0 - d) * ((1.0 - d) / (1.0 - e)).ln() + d * (d / e).ln();
+        let k = SPRT_MODEL_COST * c / self.models_per_sample.max(1.0);
+        let mut a = k + 1.0;
+        for _ in 0..10 {
+            a = k + 1.0 + a.ln();
+        }
+        self.a = a.max(1.0 + 1e-9);
+        self.up_inlier = d / e;
+        self.up_outlier = (1.0 - d) / (1.0 - e);
+    }
+
+    /// Probability that a good model survives the test.
+    fn acceptance(&self) -> f64 {
+        1.0 - 1.0 / self.a
+    }
+
+    fn set_epsilon(&mut self, epsilon: f64) {
+        // Keep δ < ε so that the test stays meaningful.
+        let e = epsilon.clamp(1e-3, 1.0 - 1e-3);
+        if e > self.epsilon {
+            self.epsilon = e;
+            self.delta = self.delta.min(0.5 * e);
+            self.update();
+        }
+    }
+
+    fn record_rejection(&mut self, consistent: usize, tested: usize) {
+        self.rejected_consistent += consistent as f64;
+        self.rejected_tested += tested as f64;
+        if self.rejected_tested >= 50.0 {
+            let d =
+                (self.rejected_consistent / self.rejected_tested).clamp(1e-3, 0.5 * self.epsilon);
+            if (d - self.delta).abs() > 0.05 * self.delta {
+                self.delta = d;
+                self.update();
+            }
+        }
+    }
+}
+
+/// MSAC score of `model`, or `None` as soon as it cannot beat `best` (early bail-out) or the SPRT
+/// rejects it.
 fn score_bounded<S: MinimalSolver>(
     solver: &S,
     model: &S::Model,
     data: &Correspondences,
     t2: f64,
     best: f64,
+    mut sprt: Option<&mut Sprt>,
 ) -> Option<f64> {
     let n = data.len();
     let inv = 1.0 / t2;
     let mut score = 0.0;
+    let mut lambda = 1.0;
+    let mut consistent = 0usize;
     for i in 0..n {
         let r2 = solver.residual(model, data, i);
-        if r2 < t2 {
+        let inlier = r2 < t2;
+        if inlier {
             score += 1.0 - r2 * inv;
+            consistent += 1;
+        }
+        if let Some(t) = sprt.as_deref_mut() {
+            lambda *= if inlier { t.up_inlier } else { t.up_outlier };
+            if lambda > t.a {
+                t.record_rejection(consistent, i + 1);
+                return None;
+            }
         }
         // Even if every remaining point were a perfect inlier the model would lose.
         if score + ((n - i - 1) as f64) <= best {
@@ -273,6 +376,7 @@ pub fn ransac<S: MinimalSolver>(
     let mut needed = params.max_iterations;
     let mut iterations = 0;
     let mut hypotheses = 0;
+    let mut sprt = params.sprt.then(|| Sprt::new(S::MAX_MODELS as f64));
 
     while iterations < params.max_iterations
         && (iterations < needed || iterations < params.min_iterations)
@@ -294,7 +398,7 @@ pub fn ransac<S: MinimalSolver>(
             }
             hypotheses += 1;
             let bound = best_score.max(0.0);
-            let Some(score) = score_bounded(solver, &m, data, t2, bound) else {
+            let Some(score) = score_bounded(solver, &m, data, t2, bound, sprt.as_mut()) else {
                 continue;
             };
             if score <= best_score {
@@ -308,9 +412,19 @@ pub fn ransac<S: MinimalSolver>(
             best_score = score;
             solver.residuals(&m, data, &mut scratch);
             let n_in = scratch.iter().filter(|&&r2| r2 < t2).count();
+            let w = n_in as f64 / n as f64;
+            // With the SPRT a good sample is accepted with probability 1 − 1/A: the stopping rule
+            // uses the probability of drawing *and keeping* an all-inlier sample.
+            let keep = match sprt.as_mut() {
+                Some(t) => {
+                    t.set_epsilon(w);
+                    t.acceptance()
+                }
+                None => 1.0,
+            };
             needed = adaptive_iterations(
                 params.confidence,
-                n_in as f64 / n as f64,
+                w * keep.powf(1.0 / k as f64),
                 k,
                 params.max_iterations,
             );

@@ -18,6 +18,20 @@ use crate::{
     ransac::{RansacParams, check_data, ransac, score_all},
 };
 
+/// Whether a homography between the pixel coordinates describes a plane: always for verifiers on
+/// pixels; for verifiers on bearings only when every bearing looks forward (`z > 0`, a pinhole-like
+/// view). The pixels of a panorama are not related by a homography, so there the test is skipped.
+fn pixel_homography_applies(data: &Correspondences, space: Space) -> bool {
+    match (space, data.pixels(), data.bearings()) {
+        (_, None, _) => false,
+        (Space::Pixels, Some(_), _) => true,
+        (Space::Bearings, Some((pa, _)), Some((a, b))) => {
+            !pa.is_empty() && a.iter().chain(b).all(|v| v.z > 0.0)
+        }
+        (Space::Bearings, Some(_), None) => false,
+    }
+}
+
 /// The papers' edge rule: more than 8 matches → at least 9 inliers.
 pub const MIN_INLIERS: usize = 9;
 /// Fraction of the inliers a rotation or a homography must explain to call the pair degenerate.
@@ -189,7 +203,9 @@ impl<S: MinimalSolver> RansacVerifier<S> {
                 .is_some_and(|t| is_pure_rotation(data, &indices, t, frac, salted))
             {
                 Outcome::PureRotation
-            } else if is_planar(data, &indices, threshold_px, frac, salted) {
+            } else if pixel_homography_applies(data, solver.space())
+                && is_planar(data, &indices, threshold_px, frac, salted)
+            {
                 Outcome::Planar
             } else {
                 Outcome::Verified
