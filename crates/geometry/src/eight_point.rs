@@ -166,6 +166,81 @@ pub(crate) fn smallest_right_singular_vector(a: DMatrix<f64>) -> Option<[f64; 9]
 /// Complexity: about 1.2k flops.
 #[allow(clippy::needless_range_loop)] // triangular index ranges read clearer than iterator chains
 pub(crate) fn null_vector_8x9(rows: &[[f64; 9]; 8]) -> Option<[f64; 9]> {
+    null_vector_8x9_lu(rows).or_else(|| null_vector_8x9_qr(rows))
+}
+
+/// Null vector of an 8 × 9 system by Gaussian elimination with complete pivoting and back
+/// substitution (about 500 flops, a third of the QR path). `None` when a pivot falls below
+/// [`RANK_TOL`] times the first, where the caller falls back to the QR path.
+#[allow(clippy::needless_range_loop)] // triangular index ranges read clearer than iterator chains
+fn null_vector_8x9_lu(rows: &[[f64; 9]; 8]) -> Option<[f64; 9]> {
+    let mut m = *rows;
+    // perm[j] = original column now at position j.
+    let mut perm = [0usize, 1, 2, 3, 4, 5, 6, 7, 8];
+    let mut first = 0.0;
+    for k in 0..8 {
+        let (mut pr, mut pc, mut best) = (k, k, -1.0);
+        for r in k..8 {
+            for c in k..9 {
+                let v = m[r][c].abs();
+                if v > best {
+                    best = v;
+                    pr = r;
+                    pc = c;
+                }
+            }
+        }
+        if k == 0 {
+            first = best;
+            if !(first > 0.0 && first.is_finite()) {
+                return None;
+            }
+        }
+        if !(best > RANK_TOL * first) {
+            return None;
+        }
+        m.swap(k, pr);
+        if pc != k {
+            for row in m.iter_mut() {
+                row.swap(k, pc);
+            }
+            perm.swap(k, pc);
+        }
+        let inv = 1.0 / m[k][k];
+        for r in k + 1..8 {
+            let f = m[r][k] * inv;
+            if f != 0.0 {
+                for c in k..9 {
+                    m[r][c] -= f * m[k][c];
+                }
+            }
+        }
+    }
+    // Free variable: the column at position 8 = 1; back substitution for positions 7..0.
+    let mut x = [0.0f64; 9];
+    x[8] = 1.0;
+    for k in (0..8).rev() {
+        let mut s = 0.0;
+        for c in k + 1..9 {
+            s += m[k][c] * x[c];
+        }
+        x[k] = -s / m[k][k];
+    }
+    let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(norm.is_finite() && norm > 0.0) {
+        return None;
+    }
+    let mut out = [0.0f64; 9];
+    for (j, &orig) in perm.iter().enumerate() {
+        out[orig] = x[j] / norm;
+    }
+    Some(out)
+}
+
+/// Null vector of an 8 × 9 system by Householder QR with column pivoting (see
+/// [`null_vector_8x9`]).
+#[allow(clippy::needless_range_loop)] // triangular index ranges read clearer than iterator chains
+fn null_vector_8x9_qr(rows: &[[f64; 9]; 8]) -> Option<[f64; 9]> {
     let mut cols = *rows;
     let mut vs = [[0.0f64; 9]; 8];
     let mut vtv = [0.0f64; 8];
@@ -409,6 +484,29 @@ pub fn fundamental_8pt_minimal(a: &[Point2<f64>; 8], b: &[Point2<f64>; 8]) -> Op
     finish_fundamental(&f, &na, &nb)
 }
 
+/// A fundamental matrix whose relative determinant `|det F| / ‖F‖³` is below this is taken as
+/// rank 2.
+const RANK2_DET_TOL: f64 = 1e-14;
+
+/// [`fundamental_8pt_minimal`] without the rank-2 projection: a RANSAC hypothesis. Scoring does
+/// not need rank 2 and the 3×3 SVD of the projection is a third of the minimal solver's time; the
+/// non-minimal refits and [`MinimalSolver::to_two_view`] enforce it.
+fn fundamental_8pt_hypothesis(a: &[Point2<f64>; 8], b: &[Point2<f64>; 8]) -> Option<Matrix3<f64>> {
+    if !(all_finite_2(a) && all_finite_2(b)) {
+        return None;
+    }
+    let na = Normalization::new(a, None)?;
+    let nb = Normalization::new(b, None)?;
+    let mut rows = [[0.0f64; 9]; 8];
+    for ((row, pa), pb) in rows.iter_mut().zip(a).zip(b) {
+        let (xa, ya) = na.apply(pa);
+        let (xb, yb) = nb.apply(pb);
+        *row = epipolar_row([xa, ya, 1.0], [xb, yb, 1.0]);
+    }
+    let f = null_vector_8x9(&rows)?;
+    unit_frobenius(&(nb.matrix().transpose() * mat_from_row_major(&f) * na.matrix()))
+}
+
 /// The unit vector along `v`, as an array, or `None` for a zero or non-finite vector.
 #[inline]
 fn unit3(v: &Vector3<f64>) -> Option<[f64; 3]> {
@@ -638,7 +736,8 @@ fn eight_pixels_ok(p: &[Point2<f64>; 8]) -> bool {
 /// The normalized eight-point algorithm for the fundamental matrix as a [`MinimalSolver`] kernel.
 ///
 /// - Model: `F` (`Matrix3<f64>`, unit Frobenius norm, rank 2) with `p_Bᵀ F p_A = 0`.
-/// - [`solve`](MinimalSolver::solve): [`fundamental_8pt_minimal`] on the eight sample pixels (at most
+/// - [`solve`](MinimalSolver::solve) (for `EightPointF`: the minimal system without the rank-2
+///   projection, which [`to_two_view`](MinimalSolver::to_two_view) and the refits apply): [`fundamental_8pt_minimal`] on the eight sample pixels (at most
 ///   one model).
 /// - [`residuals`](MinimalSolver::residuals): squared Sampson distance in pixels²
 ///   ([`residual::sampson_pixel_sq`]).
@@ -665,7 +764,7 @@ impl MinimalSolver for EightPointF {
         let Some((sa, sb)) = gather8(a, b, sample, Point2::origin()) else {
             return;
         };
-        if let Some(f) = fundamental_8pt_minimal(&sa, &sb) {
+        if let Some(f) = fundamental_8pt_hypothesis(&sa, &sb) {
             out.push(f);
         }
     }
@@ -732,9 +831,20 @@ impl MinimalSolver for EightPointF {
         _data: &Correspondences,
         _inliers: &[usize],
     ) -> TwoViewModel {
+        // Hypotheses are scored without the rank-2 projection; the reported F has rank 2. A model
+        // from a refit is rank 2 already: projecting it again through nalgebra's 3×3 SVD of the
+        // pixel-scaled F (entries spanning ~8 orders of magnitude) would only add rounding error.
+        let n = model.norm();
+        let matrix = if n > 0.0 && (model.determinant() / (n * n * n)).abs() > RANK2_DET_TOL {
+            enforce_rank2(model)
+                .and_then(|f| unit_frobenius(&f))
+                .unwrap_or(*model)
+        } else {
+            *model
+        };
         TwoViewModel {
             kind: ModelKind::Fundamental,
-            matrix: *model,
+            matrix,
             pose: None,
         }
     }

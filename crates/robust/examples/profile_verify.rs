@@ -1,7 +1,8 @@
 //! Runs one verifier many times on one synthetic scene, for profilers (`perf record`, callgrind).
 //!
-//! `cargo run --release -p topomap-robust --example profile_verify -- five-point 500 200`
-//! (verifier name, correspondences, repetitions).
+//! `cargo run --release -p topomap-robust --example profile_verify -- five-point 500 200 [panoramic]`
+//! (verifier name, correspondences, repetitions, and `panoramic` to use the panoramic planar-motion
+//! scene whatever the verifier).
 
 use topomap_conformance::scene::{SceneKind, SceneParams, generate};
 
@@ -18,9 +19,9 @@ fn main() {
         }
     };
     let (n, reps) = (parse(1, 500), parse(2, 200));
-    let kind = match name {
-        "homography" => SceneKind::Planar,
-        "planar" => SceneKind::PanoramicPlanarMotion,
+    let kind = match (name, args.get(3).map(String::as_str)) {
+        (_, Some("panoramic")) | ("planar", _) => SceneKind::PanoramicPlanarMotion,
+        ("homography", _) => SceneKind::Planar,
         _ => SceneKind::General,
     };
     let verifier = topomap_robust::verifier_by_name(name).unwrap_or_else(|e| {

@@ -15,6 +15,8 @@ use topomap_traits::{Correspondences, MinimalSolver, ModelKind, Space, TwoViewMo
 /// Hypotheses drawn by [`explains_fraction`]. At a fraction of 0.75 an all-inlier 4-point sample
 /// has probability 0.32, so 60 draws miss it with probability 1e-10.
 pub const DEGENERACY_ITERATIONS: usize = 60;
+/// The degeneracy tests look at most at this many inliers (an evenly spaced subset).
+pub const DEGENERACY_MAX_POINTS: usize = 400;
 
 /// The rotation `R` that best maps bearings `a[i]` to `b[i]` (`b ≈ R a`) over `indices`, by the
 /// Kabsch/Procrustes SVD. `None` with fewer than 2 indices or a degenerate configuration.
@@ -47,7 +49,7 @@ pub fn fit_rotation(
 }
 
 /// The pure-rotation model `b ≈ R a` on bearings as a kernel: 2-point Kabsch, residual = squared
-/// angle between `R a` and `b` (radians²).
+/// chord `|R a − b|²`, which is the squared angle (radians²) to within 0.4 % below 0.2 rad.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct RotationOnly;
 
@@ -82,13 +84,10 @@ impl MinimalSolver for RotationOnly {
         else {
             return f64::INFINITY;
         };
-        let ra = model * a;
-        let ang = ra.cross(b).norm().atan2(ra.dot(b));
-        if ang.is_nan() {
-            f64::INFINITY
-        } else {
-            ang * ang
-        }
+        // Squared chord |R a − b|² = 4 sin²(θ/2) ≈ θ² (relative error < 0.4 % below 0.2 rad):
+        // no trigonometry in the inner loop.
+        let d = (model * a - b).norm_squared();
+        if d.is_nan() { f64::INFINITY } else { d }
     }
 
     fn refit(
@@ -133,6 +132,17 @@ pub fn explains_fraction<S: MinimalSolver>(
     fraction: f64,
     seed: u64,
 ) -> bool {
+    // A fraction is estimated as well from an evenly spaced subset of a few hundred.
+    let subset: Vec<usize>;
+    let indices = if indices.len() > DEGENERACY_MAX_POINTS {
+        let m = indices.len();
+        subset = (0..DEGENERACY_MAX_POINTS)
+            .map(|j| indices[j * m / DEGENERACY_MAX_POINTS])
+            .collect();
+        &subset[..]
+    } else {
+        indices
+    };
     let n = indices.len();
     let k = S::SAMPLE_SIZE;
     if n < k || n == 0 || !data.has(solver.space()) {

@@ -12,6 +12,10 @@ pub const DEFAULT_CONFIDENCE: f64 = 0.999;
 pub const DEFAULT_MAX_ITERATIONS: usize = 10_000;
 /// Default number of local-optimization refits per new best model.
 pub const DEFAULT_LO_STEPS: usize = 4;
+/// Score difference (per correspondence) below which a local-optimization refit counts as a tie.
+const LO_SCORE_TIE: f64 = 1e-12;
+/// Default cap on the inliers a local optimization inside the loop refits on.
+pub const DEFAULT_LO_MAX_POINTS: usize = 400;
 
 /// Parameters of [`ransac`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,6 +32,10 @@ pub struct RansacParams {
     /// Local optimization: non-minimal refits on the inliers each time a new best model is found
     /// (0 = plain MSAC).
     pub lo_steps: usize,
+    /// Inside the sampling loop a local optimization refits on at most this many inliers (an
+    /// evenly spaced subset, as LO-RANSAC's inner samples); when it did, one final local
+    /// optimization on all inliers follows the loop. 0 = always all inliers.
+    pub lo_max_points: usize,
     /// Wald's sequential probability ratio test (Matas & Chum): stop evaluating a hypothesis as
     /// soon as its run of outliers makes it unlikely to be good. Much faster at high outlier rates;
     /// it rejects a good hypothesis with a small probability, which the stopping rule accounts for.
@@ -42,6 +50,7 @@ impl Default for RansacParams {
             max_iterations: DEFAULT_MAX_ITERATIONS,
             min_iterations: 0,
             lo_steps: DEFAULT_LO_STEPS,
+            lo_max_points: DEFAULT_LO_MAX_POINTS,
             sprt: true,
         }
     }
@@ -312,6 +321,7 @@ fn local_optimize<S: MinimalSolver>(
     data: &Correspondences,
     t2: f64,
     steps: usize,
+    max_points: usize,
     scratch: &mut [f64],
 ) -> Option<(S::Model, f64)> {
     let mut current: Option<(S::Model, f64)> = None;
@@ -319,20 +329,33 @@ fn local_optimize<S: MinimalSolver>(
     let mut refits = Vec::new();
     solver.residuals(model, data, scratch);
     for _ in 0..steps {
-        let indices: Vec<usize> = (0..data.len()).filter(|&i| scratch[i] < t2).collect();
+        let mut indices: Vec<usize> = (0..data.len()).filter(|&i| scratch[i] < t2).collect();
         if indices.len() <= S::SAMPLE_SIZE {
             break;
+        }
+        if max_points > S::SAMPLE_SIZE && indices.len() > max_points {
+            // An evenly spaced subset: deterministic, and spread over the data order.
+            let m = indices.len();
+            indices = (0..max_points)
+                .map(|j| indices[j * m / max_points])
+                .collect();
         }
         refits.clear();
         let start = current.as_ref().map_or(model, |(m, _)| m);
         solver.refit(data, &indices, None, start, &mut refits);
         let mut improved = false;
+        let mut accepted = false;
         for m in refits.drain(..) {
             let s = score_all(solver, &m, data, t2, scratch);
-            if s > best_score {
-                best_score = s;
+            // A refit that scores as well (within rounding of the score sum) is kept: it is the
+            // least-squares fit of the inliers, more accurate than a minimal-sample model whose
+            // residuals are already far below the threshold (noise-free data).
+            let tie = LO_SCORE_TIE * (data.len() as f64).max(1.0);
+            if s > best_score + tie || (!accepted && s >= best_score - tie) {
+                improved |= s > best_score + tie;
+                accepted = true;
+                best_score = best_score.max(s);
                 current = Some((m, s));
-                improved = true;
             }
         }
         if !improved {
@@ -404,11 +427,19 @@ pub fn ransac<S: MinimalSolver>(
             if score <= best_score {
                 continue;
             }
-            let (m, score) =
-                match local_optimize(solver, &m, score, data, t2, params.lo_steps, &mut scratch) {
-                    Some(better) => better,
-                    None => (m, score),
-                };
+            let (m, score) = match local_optimize(
+                solver,
+                &m,
+                score,
+                data,
+                t2,
+                params.lo_steps,
+                params.lo_max_points,
+                &mut scratch,
+            ) {
+                Some(better) => better,
+                None => (m, score),
+            };
             best_score = score;
             solver.residuals(&m, data, &mut scratch);
             let n_in = scratch.iter().filter(|&&r2| r2 < t2).count();
@@ -432,6 +463,33 @@ pub fn ransac<S: MinimalSolver>(
         }
     }
 
+    // Final local optimization on all inliers of the best model, when the loop's used subsets.
+    let n_best_inliers = match &best {
+        Some(m) => {
+            solver.residuals(m, data, &mut scratch);
+            scratch.iter().filter(|&&r2| r2 < t2).count()
+        }
+        None => 0,
+    };
+    if params.lo_steps > 0 && params.lo_max_points > 0 && n_best_inliers > params.lo_max_points {
+        if let Some(m) = best.take() {
+            best = Some(
+                match local_optimize(
+                    solver,
+                    &m,
+                    best_score,
+                    data,
+                    t2,
+                    params.lo_steps,
+                    0,
+                    &mut scratch,
+                ) {
+                    Some((better, _)) => better,
+                    None => m,
+                },
+            );
+        }
+    }
     let Some(model) = best else {
         return Ok(RansacOutput {
             model: None,
