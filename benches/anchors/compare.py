@@ -2,14 +2,19 @@
 """Side-by-side comparison of topomap's verifiers with OpenCV (USAC) and PoseLib.
 
 Usage:
-    compare.py run <outdir> [--repeats R]     run the anchors on <outdir>'s scenes, print a table,
-                                              write <outdir>/anchor_results.json
+    compare.py run <outdir> [--repeats R] [--topomap-bin PATH]
+                                              run the anchors on <outdir>'s scenes, print a table,
+                                              write <outdir>/anchor_results.json; with --topomap-bin
+                                              (the anchor_topomap binary) topomap is timed again per
+                                              (task, N) group right next to the anchors
     compare.py summary <outdir> [<outdir>...] median over several runs of the per-run numbers
 
 <outdir> holds what `anchor_export` (manifest.json, scenes/*.json) and `anchor_topomap`
 (topomap_results.json) wrote. Every library is timed the same way: one warm-up call, then R
 repeats of the call alone (time.perf_counter around the library call, inputs prepared before),
-the median per scene, then the median over the scenes of a task and size. One thread
+the median per scene, then the median over the scenes of a task and size. With --topomap-bin the
+topomap times in the table come from anchor_topomap runs made per (task, N) group, alternately just
+before and just after the anchors of that group, so that both see the same machine load. One thread
 (cv2.setNumThreads(1); OMP/BLAS threads 1; PoseLib is single-threaded).
 
 Settings (chosen to match topomap's verifiers; see README.md, "Comparability"):
@@ -33,6 +38,7 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import time
 
@@ -260,45 +266,74 @@ def load_json(path):
         return json.load(f)
 
 
-def run(outdir, repeats):
+def run_topomap_group(topomap_bin, outdir, task, n, repeats):
+    """Times topomap on the scenes of one (task, n) with the anchor_topomap binary; its records."""
+    name = f"topomap_{task}_{n}.json"
+    subprocess.run(
+        [topomap_bin, outdir, "--task", task, "--n", str(n), "--repeats", str(repeats), "--no-extras", "--results", name],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    return load_json(os.path.join(outdir, name))["runs"]
+
+
+def run(outdir, repeats, topomap_bin=None):
     manifest = load_json(os.path.join(outdir, "manifest.json"))
     topo = load_json(os.path.join(outdir, "topomap_results.json"))
     topo_by_key = {(r["task"], r["n"], r["index"]): r for r in topo["runs"]}
     load_start = open("/proc/loadavg").read().strip()
-    records = []
+    groups = {}
     for entry in manifest["entries"]:
-        task, n, index = entry["task"], entry["n"], entry["index"]
-        t = topo_by_key[(task, n, index)]
-        rec = {
-            "task": task,
-            "n": n,
-            "index": index,
-            "topomap": {"median_ms": t["median_ms"], "accuracy": t["accuracy"], "iterations": t["iterations"]},
-        }
-        if task in ("five-point", "eight-point-f", "homography"):
-            sc = load_json(os.path.join(outdir, entry["file"]))
-            pa = np.ascontiguousarray(np.asarray(sc["pixels_a"], dtype=np.float64))
-            pb = np.ascontiguousarray(np.asarray(sc["pixels_b"], dtype=np.float64))
-            ms, times, est, extra = run_opencv(task, sc, pa, pb, repeats)
-            rec["opencv"] = {"median_ms": ms, "times_ms": times, "accuracy": accuracy(task, sc, est), **extra}
-            ms, times, est, extra = run_poselib(task, sc, pa, pb, repeats, {})
-            rec["poselib"] = {"median_ms": ms, "times_ms": times, "accuracy": accuracy(task, sc, est), **extra}
-            ms, times, est, extra = run_poselib(task, sc, pa, pb, repeats, POSELIB_MATCHED)
-            rec["poselib_matched"] = {
-                "median_ms": ms,
-                "times_ms": times,
-                "accuracy": accuracy(task, sc, est),
-                **extra,
+        groups.setdefault((entry["task"], entry["n"]), []).append(entry)
+    records = []
+    for g, ((task, n), entries) in enumerate(groups.items()):
+        anchored = task in ("five-point", "eight-point-f", "homography")
+        # Interleaved: topomap is timed again on this group right before (even groups) or after (odd
+        # groups) the anchors, so that both see the same machine load.
+        if topomap_bin and g % 2 == 0:
+            topo_by_key.update({(r["task"], r["n"], r["index"]): r for r in run_topomap_group(topomap_bin, outdir, task, n, repeats)})
+        group_records = []
+        for entry in entries:
+            index = entry["index"]
+            rec = {"task": task, "n": n, "index": index}
+            if anchored:
+                sc = load_json(os.path.join(outdir, entry["file"]))
+                pa = np.ascontiguousarray(np.asarray(sc["pixels_a"], dtype=np.float64))
+                pb = np.ascontiguousarray(np.asarray(sc["pixels_b"], dtype=np.float64))
+                ms, times, est, extra = run_opencv(task, sc, pa, pb, repeats)
+                rec["opencv"] = {"median_ms": ms, "times_ms": times, "accuracy": accuracy(task, sc, est), **extra}
+                ms, times, est, extra = run_poselib(task, sc, pa, pb, repeats, {})
+                rec["poselib"] = {"median_ms": ms, "times_ms": times, "accuracy": accuracy(task, sc, est), **extra}
+                ms, times, est, extra = run_poselib(task, sc, pa, pb, repeats, POSELIB_MATCHED)
+                rec["poselib_matched"] = {
+                    "median_ms": ms,
+                    "times_ms": times,
+                    "accuracy": accuracy(task, sc, est),
+                    **extra,
+                }
+            group_records.append(rec)
+        if topomap_bin and g % 2 == 1:
+            topo_by_key.update({(r["task"], r["n"], r["index"]): r for r in run_topomap_group(topomap_bin, outdir, task, n, repeats)})
+        for rec in group_records:
+            t = topo_by_key[(task, n, rec["index"])]
+            rec["topomap"] = {
+                "median_ms": t["median_ms"],
+                "accuracy": t["accuracy"],
+                "iterations": t["iterations"],
+                "oracle_rot": t.get("oracle_rotation_err_deg"),
+                "oracle_trans": t.get("oracle_translation_err_deg"),
             }
-            print(
-                f"compare: {task:<14} n={n:<5} #{index}: topomap {t['median_ms']:8.3f} ms, "
-                f"OpenCV {rec['opencv']['median_ms']:8.3f} ms, PoseLib {rec['poselib']['median_ms']:8.3f} ms, "
-                f"PoseLib matched {rec['poselib_matched']['median_ms']:8.3f} ms",
-                file=sys.stderr,
-            )
-        records.append(rec)
+            if anchored:
+                print(
+                    f"compare: {task:<14} n={n:<5} #{rec['index']}: topomap {t['median_ms']:8.3f} ms, "
+                    f"OpenCV {rec['opencv']['median_ms']:8.3f} ms, PoseLib {rec['poselib']['median_ms']:8.3f} ms, "
+                    f"PoseLib matched {rec['poselib_matched']['median_ms']:8.3f} ms",
+                    file=sys.stderr,
+                )
+        records.extend(group_records)
     result = {
         "repeats": repeats,
+        "interleaved": bool(topomap_bin),
         "versions": {"opencv": cv2.__version__, "poselib": getattr(poselib, "__version__", "?"), "numpy": np.__version__},
         "loadavg": {
             "topomap_start": topo.get("loadavg_start"),
@@ -358,6 +393,8 @@ def summarize(results):
                         "recall_min": worst((a.get("recall") for a in accs), best=min),
                         "precision": mean(a.get("precision") for a in accs),
                         "model_px": med(a.get("sampson_clean_px") or a.get("transfer_clean_px") for a in accs),
+                        "oracle_rot": med(x[lib].get("oracle_rot") for x in recs),
+                        "oracle_trans": med(x[lib].get("oracle_trans") for x in recs),
                         "scenes": len(recs),
                         "failed": sum(1 for a in accs if not a),
                     }
@@ -495,6 +532,12 @@ def print_tables(results):
                 ("recall >= 0.95", (t["recall"] or 0) >= 0.95),
             ]
             print(f"  N={n}: " + "; ".join(f"{c}: {'met' if ok else 'MISSED'}" for c, ok in checks))
+            if t.get("oracle_rot") is not None:
+                print(
+                    f"  N={n}: oracle reference (LM from the true pose on exactly the true inliers, median): "
+                    f"rot {t['oracle_rot']:.4f}°, trans {t['oracle_trans']:.4f}°; topomap {fmt(t['rot'], 4)}° / {fmt(t['trans'], 4)}°, "
+                    f"OpenCV {fmt(cv['rot'], 4)}° / {fmt(cv['trans'], 4)}°, PoseLib {fmt(pl['rot'], 4)}° / {fmt(pl['trans'], 4)}°"
+                )
         for task, label in (("eight-point-f", "8-pt F time <= OpenCV USAC_FM_8PTS"), ("homography", "H time <= OpenCV USAC_MAGSAC")):
             t = s.get(((task, n), "topomap"))
             cv = s.get(((task, n), "opencv"))
@@ -517,11 +560,15 @@ def main():
     r = sub.add_parser("run")
     r.add_argument("outdir")
     r.add_argument("--repeats", type=int, default=9)
+    r.add_argument(
+        "--topomap-bin",
+        help="anchor_topomap binary: re-time topomap per (task, N) group next to the anchors (interleaved)",
+    )
     s = sub.add_parser("summary")
     s.add_argument("outdirs", nargs="+")
     args = ap.parse_args()
     if args.cmd == "run":
-        run(args.outdir, max(1, args.repeats))
+        run(args.outdir, max(1, args.repeats), args.topomap_bin)
     else:
         print_tables([load_json(os.path.join(d, "anchor_results.json")) for d in args.outdirs])
 

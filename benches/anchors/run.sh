@@ -51,7 +51,8 @@ for k in $(seq 1 "$runs"); do
     echo "== run $k/$runs: $d (load: $(cut -d' ' -f1-3 /proc/loadavg))" >&2
     cargo run --quiet --release -p topomap-benches --bin anchor_export -- "$d" --scenes "$scenes"
     cargo run --quiet --release -p topomap-benches --bin anchor_topomap -- "$d" --repeats "$repeats"
-    "$venv/bin/python" "$here/compare.py" run "$d" --repeats "$repeats" > "$d/table.md"
+    "$venv/bin/python" "$here/compare.py" run "$d" --repeats "$repeats" \
+        --topomap-bin "${CARGO_TARGET_DIR:-$root/target}/release/anchor_topomap" > "$d/table.md"
     dirs+=("$d")
 done
 

@@ -12,7 +12,8 @@
 //! - Minimal samples drawn from noise-free inliers for the solver benches: [`five_point_samples`],
 //!   [`eight_point_samples`], [`homography_samples`], [`planar_samples`].
 //! - [`evaluate`]: the accuracy of a [`Verification`] against the scene's ground truth (rotation and
-//!   translation errors, precision and recall, Sampson / transfer error of the clean points).
+//!   translation errors, precision and recall, Sampson / transfer error of the clean points), and
+//!   [`oracle_pose_errors`], the accuracy reference of a calibrated scene.
 //! - [`SceneRecord`], [`RunRecord`], [`SolverRecord`]: the JSON records the anchor scripts exchange.
 //! - [`median_duration`]: the timing rule of the anchor comparison (median of repeats).
 //!
@@ -510,6 +511,25 @@ pub struct RunRecord {
     pub outcome: String,
     /// Accuracy against the ground truth (`None` when `verify` returned an error).
     pub accuracy: Option<Accuracy>,
+    /// The accuracy floor of the scene (calibrated tasks): [`oracle_pose_errors`], degrees.
+    pub oracle_rotation_err_deg: Option<f64>,
+    /// Translation-direction error of the oracle, degrees.
+    pub oracle_translation_err_deg: Option<f64>,
+}
+
+/// Rotation and translation errors (degrees) of the oracle estimate of a calibrated scene: the
+/// Sampson-error Levenberg–Marquardt refinement (`topomap_geometry::five_point::refine_pose`, 50
+/// iterations) started at the true pose and run on exactly the true inliers (noisy bearings). No
+/// verifier that uses the same cost can expect to do better, so it is the accuracy floor the
+/// rotation / translation targets are compared with. `None` for scenes without bearings.
+pub fn oracle_pose_errors(scene: &Scene) -> Option<(f64, f64)> {
+    let (a, b) = scene.correspondences.bearings()?;
+    let idx = scene.inlier_indices();
+    let p = topomap_geometry::five_point::refine_pose(&scene.pose, a, b, &idx, None, 50);
+    Some((
+        p.rotation_error(&scene.pose).to_degrees(),
+        p.translation_error(&scene.pose).to_degrees(),
+    ))
 }
 
 /// A minimal-solver timing of `anchor_topomap`.

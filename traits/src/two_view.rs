@@ -152,6 +152,18 @@ impl Correspondences {
             .then_some((&self.bearings_a[..], &self.bearings_b[..]))
     }
 
+    /// Pixels of correspondence `i` in A and B, if present.
+    #[inline]
+    pub fn pixel_pair(&self, i: usize) -> Option<(&Point2<f64>, &Point2<f64>)> {
+        Some((self.pixels_a.get(i)?, self.pixels_b.get(i)?))
+    }
+
+    /// Bearings of correspondence `i` in A and B, if present.
+    #[inline]
+    pub fn bearing_pair(&self, i: usize) -> Option<(&Vector3<f64>, &Vector3<f64>)> {
+        Some((self.bearings_a.get(i)?, self.bearings_b.get(i)?))
+    }
+
     /// Radians per pixel, when known.
     pub fn angular_resolution(&self) -> Option<f64> {
         self.angular_resolution
@@ -367,18 +379,17 @@ pub trait MinimalSolver: Send + Sync {
     /// Solves from the correspondences at `sample` (length `SAMPLE_SIZE`), appending models to `out`.
     fn solve(&self, data: &Correspondences, sample: &[usize], out: &mut Vec<Self::Model>);
 
-    /// Squared residual of every correspondence under `model`, in the solver's units (pixels² or
-    /// radians²), into `out` (length `data.len()`).
-    fn residuals(&self, model: &Self::Model, data: &Correspondences, out: &mut [f64]);
+    /// Squared residual of correspondence `i` under `model`, in the solver's units (pixels² or
+    /// radians²); `f64::INFINITY` (never NaN) for a missing or non-finite correspondence. Robust
+    /// estimators call it point by point to stop scoring a hypothesis early.
+    fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64;
 
-    /// Squared residual of correspondence `i` (same units as [`residuals`](Self::residuals)); robust
-    /// estimators use it to stop scoring a hypothesis early. The default evaluates `residuals` on a
-    /// one-element subset, which is slow: solvers should override it.
-    fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        let one = data.select(&[i]);
-        let mut r = [f64::INFINITY];
-        self.residuals(model, &one, &mut r);
-        r[0]
+    /// Squared residual of every correspondence into `out` (length `data.len()`). The default
+    /// calls [`residual`](Self::residual) for each; override it when a batch is cheaper.
+    fn residuals(&self, model: &Self::Model, data: &Correspondences, out: &mut [f64]) {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.residual(model, data, i);
+        }
     }
 
     /// Weighted non-minimal refit on `indices` (weights in `[0, 1]`, same length, or `None` for all 1),

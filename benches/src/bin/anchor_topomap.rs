@@ -1,7 +1,11 @@
 //! Times topomap's verifiers on the scenes written by `anchor_export` and writes
 //! `<outdir>/topomap_results.json` for `anchors/compare.py`.
 //!
-//! Usage: `anchor_topomap <outdir> [--repeats R]`. Single thread. For every exported scene the
+//! Usage: `anchor_topomap <outdir> [--repeats R] [--task NAME] [--n N] [--results FILE]
+//! [--no-extras]`. Single thread. `--task` / `--n` restrict the run to some scenes (`compare.py`
+//! uses them to time topomap right before the anchors on the same scenes); `--no-extras` skips the
+//! solver and attribution timings; `--results` names the output file (default
+//! `topomap_results.json`). For every exported scene the
 //! scene is regenerated from its seed (and checked against the file), `verify` is called once to
 //! warm up and then `R` times; the median wall time is recorded with the accuracy of the result
 //! (`topomap_benches::evaluate`). The minimal solvers are timed in the same binary: per solver,
@@ -20,8 +24,8 @@ use serde::Serialize;
 use serde_json::Value;
 use topomap_benches::{
     RunRecord, SAMPLE_BATCH, SIZES, SceneRecord, SolverRecord, Task, eight_point_samples, evaluate,
-    five_point_samples, homography_samples, median, median_duration, planar_samples, task_scene,
-    verify_seed,
+    five_point_samples, homography_samples, median, median_duration, oracle_pose_errors,
+    planar_samples, task_scene, verify_seed,
 };
 use topomap_geometry::{
     eight_point::{EightPointF, fundamental_8pt_minimal},
@@ -128,27 +132,66 @@ fn loadavg() -> String {
         .unwrap_or_default()
 }
 
-fn parse_args() -> Result<(PathBuf, usize), String> {
+/// Command-line options.
+struct Options {
+    out: PathBuf,
+    repeats: usize,
+    /// Only the scenes of this task.
+    task: Option<Task>,
+    /// Only the scenes of this size.
+    n: Option<usize>,
+    /// Results file name inside `out`.
+    results: String,
+    /// Whether to time the minimal solvers and the attribution.
+    extras: bool,
+}
+
+const USAGE: &str = "usage: anchor_topomap <outdir> [--repeats R] [--task NAME] [--n N] \
+                     [--results FILE] [--no-extras]";
+
+fn parse_args() -> Result<Options, String> {
     let mut args = std::env::args().skip(1);
     let mut out = None;
-    let mut repeats = DEFAULT_REPEATS;
+    let mut o = Options {
+        out: PathBuf::new(),
+        repeats: DEFAULT_REPEATS,
+        task: None,
+        n: None,
+        results: "topomap_results.json".into(),
+        extras: true,
+    };
     while let Some(a) = args.next() {
         match a.as_str() {
             "--repeats" => {
-                repeats = args
+                o.repeats = args
                     .next()
                     .and_then(|s| s.parse().ok())
                     .filter(|&s| s > 0)
                     .ok_or("--repeats needs a positive integer")?;
             }
+            "--task" => {
+                o.task = Some(
+                    args.next()
+                        .as_deref()
+                        .and_then(Task::from_name)
+                        .ok_or("--task needs a task name")?,
+                );
+            }
+            "--n" => {
+                o.n = Some(
+                    args.next()
+                        .and_then(|s| s.parse().ok())
+                        .ok_or("--n needs an integer")?,
+                );
+            }
+            "--results" => o.results = args.next().ok_or("--results needs a file name")?,
+            "--no-extras" => o.extras = false,
             _ if out.is_none() => out = Some(PathBuf::from(a)),
             _ => return Err(format!("unexpected argument {a}")),
         }
     }
-    Ok((
-        out.ok_or("usage: anchor_topomap <outdir> [--repeats R]")?,
-        repeats,
-    ))
+    o.out = out.ok_or(USAGE)?;
+    Ok(o)
 }
 
 fn read_json(path: &Path) -> Result<String, String> {
@@ -208,7 +251,13 @@ fn run_scene(
         ),
         Err(e) => (0, format!("error: {e}"), None),
     };
+    let oracle = match task {
+        Task::FivePoint | Task::FivePointPanoramic | Task::Planar => oracle_pose_errors(&scene),
+        Task::EightPoint | Task::Homography => None,
+    };
     Ok(RunRecord {
+        oracle_rotation_err_deg: oracle.map(|o| o.0),
+        oracle_translation_err_deg: oracle.map(|o| o.1),
         task: task.name().into(),
         n,
         index,
@@ -273,7 +322,8 @@ fn solver_timings() -> Vec<SolverRecord> {
 }
 
 fn run() -> Result<(), String> {
-    let (out, repeats) = parse_args()?;
+    let opts = parse_args()?;
+    let (out, repeats) = (&opts.out, opts.repeats);
     let manifest: Value = serde_json::from_str(&read_json(&out.join("manifest.json"))?)
         .map_err(|e| format!("manifest.json: {e}"))?;
     let entries = manifest
@@ -300,6 +350,9 @@ fn run() -> Result<(), String> {
             .get("file")
             .and_then(Value::as_str)
             .ok_or("entry without file")?;
+        if opts.task.is_some_and(|t| t != task) || opts.n.is_some_and(|m| m != n) {
+            continue;
+        }
         let r = run_scene(task, n, index, &out.join(file), repeats)?;
         eprintln!(
             "anchor_topomap: {:<22} n={:<5} #{index}: {:8.3} ms  {}",
@@ -310,14 +363,22 @@ fn run() -> Result<(), String> {
         );
         runs.push(r);
     }
-    let solvers = solver_timings();
+    let solvers = if opts.extras {
+        solver_timings()
+    } else {
+        Vec::new()
+    };
     for s in &solvers {
         eprintln!(
             "anchor_topomap: {:<16} {:8.3} µs/solve",
             s.solver, s.us_per_solve
         );
     }
-    let attribution = attribution(repeats)?;
+    let attribution = if opts.extras {
+        attribution(repeats)?
+    } else {
+        Vec::new()
+    };
     for a in &attribution {
         eprintln!(
             "anchor_topomap: {:<22} n={:<5} default {:8.3} ms, degeneracy tests off {:8.3} ms",
@@ -332,7 +393,7 @@ fn run() -> Result<(), String> {
         solvers,
         attribution,
     };
-    let path = out.join("topomap_results.json");
+    let path = out.join(&opts.results);
     let text = serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?;
     std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
     println!("anchor_topomap: wrote {}", path.display());

@@ -769,20 +769,8 @@ impl MinimalSolver for EightPointF {
         }
     }
 
-    fn residuals(&self, model: &Self::Model, data: &Correspondences, out: &mut [f64]) {
-        out.fill(f64::INFINITY);
-        if let Some((a, b)) = data.pixels() {
-            for ((o, pa), pb) in out.iter_mut().zip(a).zip(b) {
-                *o = residual::sampson_pixel_sq(model, pa, pb);
-            }
-        }
-    }
-
     fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        match data
-            .pixels()
-            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
-        {
+        match data.pixel_pair(i) {
             Some((pa, pb)) => residual::sampson_pixel_sq(model, pa, pb),
             None => f64::INFINITY,
         }
@@ -887,20 +875,8 @@ impl MinimalSolver for EightPointE {
         }
     }
 
-    fn residuals(&self, model: &Self::Model, data: &Correspondences, out: &mut [f64]) {
-        out.fill(f64::INFINITY);
-        if let Some((a, b)) = data.bearings() {
-            for ((o, va), vb) in out.iter_mut().zip(a).zip(b) {
-                *o = residual::sampson_bearing_sq(model, va, vb);
-            }
-        }
-    }
-
     fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        match data
-            .bearings()
-            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
-        {
+        match data.bearing_pair(i) {
             Some((va, vb)) => residual::sampson_bearing_sq(model, va, vb),
             None => f64::INFINITY,
         }

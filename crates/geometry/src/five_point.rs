@@ -1258,25 +1258,11 @@ impl MinimalSolver for FivePoint {
         five_point(&sa, &sb, out);
     }
 
-    fn residuals(&self, model: &Matrix3<f64>, data: &Correspondences, out: &mut [f64]) {
-        let Some((a, b)) = data.bearings() else {
-            out.fill(f64::INFINITY);
-            return;
-        };
-        for (o, (ai, bi)) in out.iter_mut().zip(a.iter().zip(b)) {
-            let r = sampson_bearing_sq(model, ai, bi);
-            *o = if r.is_nan() { f64::INFINITY } else { r };
-        }
-    }
-
     /// Starts from the weighted linear 8-point estimate on the bearings (or, with 5–7 points, the
     /// five-point solution of lowest cost), takes its pose by cheirality and refines it with
     /// [`refine_pose`]; appends one unit-Frobenius essential matrix.
     fn residual(&self, model: &Matrix3<f64>, data: &Correspondences, i: usize) -> f64 {
-        match data
-            .bearings()
-            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
-        {
+        match data.bearing_pair(i) {
             Some((va, vb)) => sampson_bearing_sq(model, va, vb),
             None => f64::INFINITY,
         }

@@ -261,20 +261,8 @@ impl MinimalSolver for Homography4 {
         }
     }
 
-    fn residuals(&self, model: &Self::Model, data: &Correspondences, out: &mut [f64]) {
-        out.fill(f64::INFINITY);
-        if let Some((a, b)) = data.pixels() {
-            for ((o, pa), pb) in out.iter_mut().zip(a).zip(b) {
-                *o = residual::transfer_sq(model, pa, pb);
-            }
-        }
-    }
-
     fn residual(&self, model: &Self::Model, data: &Correspondences, i: usize) -> f64 {
-        match data
-            .pixels()
-            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
-        {
+        match data.pixel_pair(i) {
             Some((pa, pb)) => residual::transfer_sq(model, pa, pb),
             None => f64::INFINITY,
         }

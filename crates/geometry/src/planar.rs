@@ -721,17 +721,8 @@ impl MinimalSolver for PlanarFourPoint {
         }
     }
 
-    fn residuals(&self, model: &PlanarModel, data: &Correspondences, out: &mut [f64]) {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = self.residual(model, data, i);
-        }
-    }
-
     fn residual(&self, model: &PlanarModel, data: &Correspondences, i: usize) -> f64 {
-        let Some((pa, pb)) = data
-            .bearings()
-            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
-        else {
+        let Some((pa, pb)) = data.bearing_pair(i) else {
             return f64::INFINITY;
         };
         if !pa.iter().chain(pb.iter()).all(|v| v.is_finite()) {

@@ -71,17 +71,8 @@ impl MinimalSolver for RotationOnly {
         }
     }
 
-    fn residuals(&self, model: &Rotation3<f64>, data: &Correspondences, out: &mut [f64]) {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = self.residual(model, data, i);
-        }
-    }
-
     fn residual(&self, model: &Rotation3<f64>, data: &Correspondences, i: usize) -> f64 {
-        let Some((a, b)) = data
-            .bearings()
-            .and_then(|(a, b)| Some((a.get(i)?, b.get(i)?)))
-        else {
+        let Some((a, b)) = data.bearing_pair(i) else {
             return f64::INFINITY;
         };
         // Squared chord |R a − b|² = 4 sin²(θ/2) ≈ θ² (relative error < 0.4 % below 0.2 rad):

@@ -539,11 +539,6 @@ mod tests {
             let s = (q.y - p.y) / (q.x - p.x);
             out.push((s, p.y - s * p.x));
         }
-        fn residuals(&self, m: &(f64, f64), data: &Correspondences, out: &mut [f64]) {
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = self.residual(m, data, i);
-            }
-        }
         fn residual(&self, m: &(f64, f64), data: &Correspondences, i: usize) -> f64 {
             let Some((a, _)) = data.pixels() else {
                 return f64::INFINITY;
