@@ -127,6 +127,9 @@ pub(crate) fn smallest_right_singular_vector(a: DMatrix<f64>) -> Option<[f64; 9]
     if a.ncols() != 9 || a.nrows() == 0 || a.iter().any(|v| !v.is_finite()) {
         return None;
     }
+    if a.nrows() >= NORMAL_EQUATIONS_MIN_ROWS {
+        return smallest_eigenvector_of_normal_equations(&a);
+    }
     let a = if a.nrows() < 9 {
         a.resize_vertically(9, 0.0)
     } else {
@@ -152,6 +155,43 @@ pub(crate) fn smallest_right_singular_vector(a: DMatrix<f64>) -> Option<[f64; 9]
     let mut out = [0.0; 9];
     for (o, v) in out.iter_mut().zip(v_t.row(imin).iter()) {
         *o = *v;
+    }
+    Some(out)
+}
+
+/// From this many rows on, [`smallest_right_singular_vector`] solves the 9 × 9 normal equations
+/// instead of a thin SVD of the whole system (O(m) multiply-adds and one fixed-size eigensolve
+/// instead of a Householder bidiagonalization of `m × 9`: several times faster for the refits of
+/// robust estimation). The inputs are Hartley-normalized, so squaring the condition number costs
+/// no accuracy that matters (the tests hold noise-free fits to 1e-8 px).
+const NORMAL_EQUATIONS_MIN_ROWS: usize = 32;
+
+/// The eigenvector of the smallest eigenvalue of `AᵀA` (the smallest right singular vector of
+/// `A`), with the same rank check as [`smallest_right_singular_vector`] on `σ = √λ`.
+fn smallest_eigenvector_of_normal_equations(a: &DMatrix<f64>) -> Option<[f64; 9]> {
+    let ata = a.tr_mul(a);
+    let m = nalgebra::SMatrix::<f64, 9, 9>::from_fn(|r, c| ata[(r, c)]);
+    let eig = nalgebra::SymmetricEigen::try_new(m, f64::EPSILON, 10_000)?;
+    let ev = &eig.eigenvalues;
+    let imin = ev.imin();
+    let lmax = ev.max();
+    let second = ev
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != imin)
+        .map(|(_, &v)| v)
+        .fold(f64::INFINITY, f64::min);
+    if !(lmax > 0.0 && second.max(0.0).sqrt() > RANK_TOL * lmax.sqrt()) {
+        return None;
+    }
+    let v = eig.eigenvectors.column(imin);
+    let norm = v.norm();
+    if !(norm > 0.0 && norm.is_finite()) {
+        return None;
+    }
+    let mut out = [0.0; 9];
+    for (o, x) in out.iter_mut().zip(v.iter()) {
+        *o = x / norm;
     }
     Some(out)
 }

@@ -314,16 +314,28 @@ pub fn adaptive_iterations(confidence: f64, w: f64, k: usize, max: usize) -> usi
 
 /// Local optimization: repeated non-minimal refits on the inliers while the score improves.
 /// Returns the improved model and score when one is better than `score`.
+/// How a local optimization runs: squared threshold, refit steps, and the cap on refit points
+/// (0 = all inliers).
+#[derive(Debug, Clone, Copy)]
+struct LoConfig {
+    t2: f64,
+    steps: usize,
+    max_points: usize,
+}
+
 fn local_optimize<S: MinimalSolver>(
     solver: &S,
     model: &S::Model,
     score: f64,
     data: &Correspondences,
-    t2: f64,
-    steps: usize,
-    max_points: usize,
+    lo: LoConfig,
     scratch: &mut [f64],
 ) -> Option<(S::Model, f64)> {
+    let LoConfig {
+        t2,
+        steps,
+        max_points,
+    } = lo;
     let mut current: Option<(S::Model, f64)> = None;
     let mut best_score = score;
     let mut refits = Vec::new();
@@ -427,16 +439,12 @@ pub fn ransac<S: MinimalSolver>(
             if score <= best_score {
                 continue;
             }
-            let (m, score) = match local_optimize(
-                solver,
-                &m,
-                score,
-                data,
+            let lo = LoConfig {
                 t2,
-                params.lo_steps,
-                params.lo_max_points,
-                &mut scratch,
-            ) {
+                steps: params.lo_steps,
+                max_points: params.lo_max_points,
+            };
+            let (m, score) = match local_optimize(solver, &m, score, data, lo, &mut scratch) {
                 Some(better) => better,
                 None => (m, score),
             };
@@ -471,24 +479,22 @@ pub fn ransac<S: MinimalSolver>(
         }
         None => 0,
     };
-    if params.lo_steps > 0 && params.lo_max_points > 0 && n_best_inliers > params.lo_max_points {
-        if let Some(m) = best.take() {
-            best = Some(
-                match local_optimize(
-                    solver,
-                    &m,
-                    best_score,
-                    data,
-                    t2,
-                    params.lo_steps,
-                    0,
-                    &mut scratch,
-                ) {
-                    Some((better, _)) => better,
-                    None => m,
-                },
-            );
-        }
+    if params.lo_steps > 0
+        && params.lo_max_points > 0
+        && n_best_inliers > params.lo_max_points
+        && let Some(m) = best.take()
+    {
+        let full = LoConfig {
+            t2,
+            steps: params.lo_steps,
+            max_points: 0,
+        };
+        best = Some(
+            match local_optimize(solver, &m, best_score, data, full, &mut scratch) {
+                Some((better, _)) => better,
+                None => m,
+            },
+        );
     }
     let Some(model) = best else {
         return Ok(RansacOutput {
