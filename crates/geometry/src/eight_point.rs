@@ -64,7 +64,8 @@ impl Normalization {
         let (cx, cy) = (sx / sw, sy / sw);
         let mut sd = 0.0;
         for (i, p) in points.iter().enumerate() {
-            sd += w(i) * (p.x - cx).hypot(p.y - cy);
+            // sqrt of the sum, not hypot: pixel coordinates cannot overflow, and hypot is 5× slower.
+            sd += w(i) * ((p.x - cx) * (p.x - cx) + (p.y - cy) * (p.y - cy)).sqrt();
         }
         let d = sd / sw;
         let scale = cx.abs().max(cy.abs());
@@ -209,8 +210,11 @@ pub(crate) fn null_vector_8x9(rows: &[[f64; 9]; 8]) -> Option<[f64; 9]> {
     null_vector_8x9_lu(rows).or_else(|| null_vector_8x9_qr(rows))
 }
 
-/// Null vector of an 8 × 9 system by Gaussian elimination with complete pivoting and back
-/// substitution (about 500 flops, a third of the QR path). `None` when a pivot falls below
+/// A row pivot smaller than this fraction of the first pivot triggers a complete pivot search.
+const PARTIAL_PIVOT_FRACTION: f64 = 1e-3;
+
+/// Null vector of an 8 × 9 system by Gaussian elimination (row pivoting, complete pivoting where a
+/// column has no usable pivot) and back substitution (about 500 flops, a third of the QR path). `None` when a pivot falls below
 /// [`RANK_TOL`] times the first, where the caller falls back to the QR path.
 #[allow(clippy::needless_range_loop)] // triangular index ranges read clearer than iterator chains
 fn null_vector_8x9_lu(rows: &[[f64; 9]; 8]) -> Option<[f64; 9]> {
@@ -219,14 +223,26 @@ fn null_vector_8x9_lu(rows: &[[f64; 9]; 8]) -> Option<[f64; 9]> {
     let mut perm = [0usize, 1, 2, 3, 4, 5, 6, 7, 8];
     let mut first = 0.0;
     for k in 0..8 {
+        // Partial (row) pivoting in column k; the complete search over the remaining block only
+        // when column k has no usable pivot.
         let (mut pr, mut pc, mut best) = (k, k, -1.0);
         for r in k..8 {
-            for c in k..9 {
-                let v = m[r][c].abs();
-                if v > best {
-                    best = v;
-                    pr = r;
-                    pc = c;
+            let v = m[r][k].abs();
+            if v > best {
+                best = v;
+                pr = r;
+            }
+        }
+        if k == 0 || !(best > PARTIAL_PIVOT_FRACTION * first) {
+            best = -1.0;
+            for r in k..8 {
+                for c in k..9 {
+                    let v = m[r][c].abs();
+                    if v > best {
+                        best = v;
+                        pr = r;
+                        pc = c;
+                    }
                 }
             }
         }
