@@ -56,3 +56,8 @@ pub use verifier::{
     RansacVerifier, ScoreKind, VERIFIER_NAMES, VerifierParams, eight_point, eight_point_essential,
     five_point, homography, planar, verifier_by_name,
 };
+
+/// The README's code examples, compiled and run as doc tests so they cannot rot.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeDoctests;
