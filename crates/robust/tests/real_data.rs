@@ -1166,13 +1166,15 @@ fn relative_pose_on_fountain() {
     print!("{out}");
 
     // No GT pose in the folder: consistency. Measured at SEED and over seeds 1..=10:
-    // five-point 207–216 inliers of 270 (ratio 0.767–0.800); eight-point-essential 91–214 (ratio
-    // 0.337–0.793: its linear refit on unnormalized narrow-field bearings is the weak link);
-    // rotations agree to 0.11–1.15° (0.42° at SEED), translations to 0.13–0.70° (0.52° at SEED).
+    // five-point 207–216 inliers of 270 (ratio 0.767–0.800). eight-point-essential, since its refit
+    // also offers an LM pose refinement (the linear 8-point system is nearly rank deficient on this
+    // largely planar facade): 215–216 (ratio 0.796–0.800) over SEED and seeds 1..=8, against 91–214
+    // before. Five-point and eight-point-essential rotations agree to 0.01–0.44° (0.02° at SEED);
+    // the F-derived pose is the most seed-sensitive (0.09–1.6° from five-point over seeds 1..=8).
     assert_eq!(outcome5, Outcome::Verified, "five-point outcome");
     assert_eq!(outcome8, Outcome::Verified, "eight-point-essential outcome");
     assert!(ratio5 >= 0.75, "five-point inlier ratio {ratio5}");
-    assert!(ratio8 >= 0.3, "eight-point-essential inlier ratio {ratio8}");
+    assert!(ratio8 >= 0.75, "eight-point-essential inlier ratio {ratio8}");
     assert!(rot <= 1.0, "rotations differ by {rot}°");
     assert!(trans <= 1.5, "translations differ by {trans}°");
     assert!(
