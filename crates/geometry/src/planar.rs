@@ -682,10 +682,9 @@ pub struct PlanarModel {
 ///   front). Points whose depths are undetermined (parallel rays, e.g. at infinity) keep their Sampson
 ///   residual; non-finite bearings get `f64::INFINITY`.
 /// - `model_ok`: the oriented epipolar constraint: all sample points in front of both cameras.
-/// - `refit`: up to two models, both decomposed by cheirality on the refit indices: first
-///   [`refine_planar`] (Levenberg–Marquardt on the Sampson errors) started from the current model's
-///   pose, then the linear [`planar_refit`] (the fallback when the refinement is impossible, and a
-///   second candidate for the estimator to score otherwise).
+/// - `refit`: one model, decomposed by cheirality on the refit indices: [`refine_planar`]
+///   (Levenberg–Marquardt on the Sampson errors) started from the current model's pose, or the
+///   linear [`planar_refit`] when the refinement is impossible.
 /// - `to_two_view`: kind [`ModelKind::PlanarEssential`], the matrix, and the pose of
 ///   [`decompose_planar`] over the inliers (the cached pose if no inlier is in front).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -748,6 +747,7 @@ impl MinimalSolver for PlanarFourPoint {
         let Some((a, b)) = data.bearings() else {
             return;
         };
+        let appended_before = out.len();
         if let Some(refined) =
             try_refine_planar(&start.pose, a, b, indices, weights, REFIT_ITERATIONS)
         {
@@ -759,6 +759,12 @@ impl MinimalSolver for PlanarFourPoint {
                     out.push(PlanarModel { matrix, pose });
                 }
             }
+        }
+        // The linear fit only when the refinement gave nothing: every candidate costs the robust
+        // estimator a residual pass over all correspondences, and from a RANSAC start the
+        // 2-parameter refinement is not worse than the linear fit (its cost is never higher).
+        if out.len() > appended_before {
+            return;
         }
         if let Some(matrix) = planar_refit(a, b, indices, weights)
             && let Some((pose, _)) = decompose_planar(&matrix, a, b, indices)
@@ -1151,8 +1157,8 @@ mod tests {
             let all: Vec<usize> = (0..50).collect();
             let mut refits = Vec::new();
             solver.refit(&data, &all, None, m, &mut refits);
-            // The refined model and the linear one.
-            assert_eq!(refits.len(), 2);
+            // The refined model only (the linear one is the fallback).
+            assert_eq!(refits.len(), 1);
             for r in &refits {
                 let tv = solver.to_two_view(r, &data, &all);
                 assert_eq!(tv.kind, ModelKind::PlanarEssential);
@@ -1569,7 +1575,7 @@ mod tests {
     }
 
     #[test]
-    fn refit_pushes_refined_model_first_then_linear_one() {
+    fn refit_pushes_refined_model_or_falls_back_to_linear() {
         let mut rng = ChaCha8Rng::seed_from_u64(26);
         let solver = PlanarFourPoint;
         for _ in 0..20 {
@@ -1584,31 +1590,38 @@ mod tests {
             };
             let mut refits = Vec::new();
             solver.refit(&data, &all, None, &start, &mut refits);
-            assert_eq!(refits.len(), 2);
+            assert_eq!(refits.len(), 1);
+            let (da, db) = data.bearings().expect("bearings");
+            let linear_matrix = planar_refit(da, db, &all, None).expect("linear fit");
+            let (linear_pose, _) = decompose_planar(&linear_matrix, da, db, &all).expect("pose");
+            let linear = PlanarModel {
+                matrix: linear_matrix,
+                pose: linear_pose,
+            };
             let cost = |m: &PlanarModel| -> f64 {
                 let mut r = vec![0.0; 100];
                 solver.residuals(m, &data, &mut r);
                 r.iter().map(|x| x.min(1e-4)).sum()
             };
-            for m in &refits {
-                assert!((m.matrix.norm() - 1.0).abs() < 1e-12);
-                assert_eq!(m.pose.yaw, m.pose.pose.ground_yaw());
-                assert_eq!(m.pose.heading, m.pose.pose.ground_heading());
-                let e = crate::pose::essential_from_pose(&m.pose.pose);
-                assert!(sign_free_distance(&m.matrix, &e) < 1e-12);
-                // Cheirality: the cached pose has (nearly) every point in front.
-                let (_, count) = decompose_planar(&m.matrix, &sc.a, &sc.b, &all).expect("pose");
-                assert!(count > 95);
-                assert!(solver.model_ok(m, &data, &all[..50]) || count < 100);
-            }
-            // The refined model comes first and fits at least as well.
-            assert!(cost(&refits[0]) <= cost(&refits[1]) * (1.0 + 1e-9));
+            let m = &refits[0];
+            assert!((m.matrix.norm() - 1.0).abs() < 1e-12);
+            assert_eq!(m.pose.yaw, m.pose.pose.ground_yaw());
+            assert_eq!(m.pose.heading, m.pose.pose.ground_heading());
+            let e = crate::pose::essential_from_pose(&m.pose.pose);
+            assert!(sign_free_distance(&m.matrix, &e) < 1e-12);
+            // Cheirality: the cached pose has (nearly) every point in front.
+            let (_, count) = decompose_planar(&m.matrix, &sc.a, &sc.b, &all).expect("pose");
+            assert!(count > 95);
+            assert!(solver.model_ok(m, &data, &all[..50]) || count < 100);
+            // Why the linear candidate is not offered too: the refined model fits at least as
+            // well as the linear fit.
+            assert!(cost(m) <= cost(&linear) * (1.0 + 1e-9));
             // Bad start: the linear refit alone (fallback).
             let mut bad = start;
             bad.pose.yaw = f64::NAN;
             let mut fallback = Vec::new();
             solver.refit(&data, &all, None, &bad, &mut fallback);
-            assert_eq!(fallback, vec![refits[1]]);
+            assert_eq!(fallback, vec![linear]);
             // Wrong-length weights: neither refit is possible.
             let mut none = Vec::new();
             solver.refit(&data, &all, Some(&[1.0; 3]), &start, &mut none);

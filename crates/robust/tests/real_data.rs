@@ -1174,7 +1174,10 @@ fn relative_pose_on_fountain() {
     assert_eq!(outcome5, Outcome::Verified, "five-point outcome");
     assert_eq!(outcome8, Outcome::Verified, "eight-point-essential outcome");
     assert!(ratio5 >= 0.75, "five-point inlier ratio {ratio5}");
-    assert!(ratio8 >= 0.75, "eight-point-essential inlier ratio {ratio8}");
+    assert!(
+        ratio8 >= 0.75,
+        "eight-point-essential inlier ratio {ratio8}"
+    );
     assert!(rot <= 1.0, "rotations differ by {rot}°");
     assert!(trans <= 1.5, "translations differ by {trans}°");
     assert!(
