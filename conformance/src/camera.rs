@@ -42,14 +42,11 @@ pub const EDGE_MARGIN_PX: f64 = 1e-3;
 /// The proptest configuration of the generated tests: proptest's defaults with 64 cases unless the
 /// `PROPTEST_CASES` environment variable says otherwise.
 pub fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: std::env::var("PROPTEST_CASES")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(64),
-        ..ProptestConfig::default()
-    }
+    crate::config_with_default_cases(CAMERA_DEFAULT_CASES)
 }
+
+/// Cases per camera property when `PROPTEST_CASES` is not set (camera properties are cheap).
+pub const CAMERA_DEFAULT_CASES: u32 = 64;
 
 /// The pixel at fractions `(u, v)` ∈ [0, 1]² of the image rectangle
 /// `[−0.5 + margin, width − 0.5 − margin] × [−0.5 + margin, height − 0.5 − margin]`.

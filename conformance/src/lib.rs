@@ -69,10 +69,15 @@ pub const DEFAULT_RNG_SEED: u64 = 0x7090_3A9C_0FF1_CE00;
 /// `PROPTEST_RNG_SEED`), and no failure-persistence files (a failing case prints the seed of its
 /// scene instead).
 pub fn config() -> proptest::test_runner::Config {
+    config_with_default_cases(DEFAULT_CASES)
+}
+
+/// [`config`] with another number of cases when `PROPTEST_CASES` is not set.
+pub fn config_with_default_cases(default_cases: u32) -> proptest::test_runner::Config {
     let cases = std::env::var("PROPTEST_CASES")
         .ok()
         .and_then(|s| s.trim().parse().ok())
-        .unwrap_or(DEFAULT_CASES);
+        .unwrap_or(default_cases);
     let seed = std::env::var("PROPTEST_RNG_SEED")
         .ok()
         .and_then(|s| s.trim().parse().ok())

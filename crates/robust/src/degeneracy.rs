@@ -7,10 +7,12 @@
 //! whether it explains a large fraction of the inliers, instead of least squares on all of them.
 
 use nalgebra::{Matrix2, Matrix3, Point2, Rotation3, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use topomap_geometry::homography::Homography4;
 use topomap_traits::{Correspondences, MinimalSolver, ModelKind, Space, TwoViewModel};
+
+use crate::ransac::draw_sample;
 
 /// Hypotheses drawn by [`explains_fraction`]. At a fraction of 0.75 an all-inlier 4-point sample
 /// has probability 0.32, so 60 draws miss it with probability 1e-10.
@@ -147,11 +149,7 @@ pub fn explains_fraction<S: MinimalSolver>(
     let mut sample = vec![0usize; k];
     let mut models = Vec::with_capacity(S::MAX_MODELS);
     for _ in 0..DEGENERACY_ITERATIONS {
-        for j in 0..k {
-            let r = rng.random_range(j..n);
-            pool.swap(j, r);
-            sample[j] = pool[j];
-        }
+        draw_sample(&mut rng, &mut pool, &mut sample);
         if !solver.sample_ok(data, &sample) {
             continue;
         }

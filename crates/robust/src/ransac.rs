@@ -381,6 +381,17 @@ fn local_optimize<S: MinimalSolver>(
     current
 }
 
+/// Draws `sample.len()` distinct entries of `pool` uniformly (a partial Fisher–Yates shuffle of
+/// `pool`, O(k)), writing them to `sample`. `pool` must be at least as long as `sample`.
+pub(crate) fn draw_sample(rng: &mut ChaCha8Rng, pool: &mut [usize], sample: &mut [usize]) {
+    let n = pool.len();
+    for j in 0..sample.len() {
+        let r = rng.random_range(j..n);
+        pool.swap(j, r);
+        sample[j] = pool[j];
+    }
+}
+
 /// Seeded RANSAC (Fischler–Bolles) with MSAC scoring (Torr–Zisserman), the adaptive stopping rule,
 /// early bail-out of losing hypotheses, and LO-RANSAC style local optimization (Chum et al.).
 ///
@@ -417,11 +428,7 @@ pub fn ransac<S: MinimalSolver>(
         && (iterations < needed || iterations < params.min_iterations)
     {
         iterations += 1;
-        for j in 0..k {
-            let r = rng.random_range(j..n);
-            pool.swap(j, r);
-            sample[j] = pool[j];
-        }
+        draw_sample(&mut rng, &mut pool, &mut sample);
         if !solver.sample_ok(data, &sample) {
             continue;
         }
