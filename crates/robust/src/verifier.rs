@@ -321,6 +321,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn public_types_are_send_sync() {
+        fn assert_send_sync<T: Send + Sync>() {}
+        assert_send_sync::<RansacVerifier<FivePoint>>();
+        assert_send_sync::<RansacVerifier<PlanarFourPoint>>();
+        assert_send_sync::<RansacVerifier<EightPointF>>();
+        assert_send_sync::<RansacVerifier<Homography4>>();
+        assert_send_sync::<VerifierParams>();
+        assert_send_sync::<RobustError>();
+        assert_send_sync::<topomap_geometry::camera::AnyCamera>();
+        assert_send_sync::<topomap_geometry::GeometryError>();
+    }
+
+    #[test]
     fn default_parameters_are_valid() {
         assert!(VerifierParams::default().check().is_ok());
         assert!(eight_point_params().check().is_ok());
