@@ -279,8 +279,13 @@ pub fn score_all<S: MinimalSolver>(
     residuals: &mut [f64],
 ) -> f64 {
     solver.residuals(model, data, residuals);
+    msac_of_residuals(residuals, t2)
+}
+
+/// MSAC score `Σ max(0, 1 − r²/t²)` of squared residuals already computed.
+pub fn msac_of_residuals(residuals_sq: &[f64], t2: f64) -> f64 {
     let inv = 1.0 / t2;
-    residuals
+    residuals_sq
         .iter()
         .filter(|&&r2| r2 < t2)
         .map(|&r2| 1.0 - r2 * inv)
@@ -486,11 +491,14 @@ pub fn ransac<S: MinimalSolver>(
         }
         None => 0,
     };
+    // `scratch` holds the best model's residuals unless the final local optimization replaces it.
+    let mut scratch_is_current = true;
     if params.lo_steps > 0
         && params.lo_max_points > 0
         && n_best_inliers > params.lo_max_points
         && let Some(m) = best.take()
     {
+        scratch_is_current = false;
         let full = LoConfig {
             t2,
             steps: params.lo_steps,
@@ -514,7 +522,11 @@ pub fn ransac<S: MinimalSolver>(
             threshold_sq: t2,
         });
     };
-    let score = score_all(solver, &model, data, t2, &mut scratch);
+    let score = if scratch_is_current {
+        msac_of_residuals(&scratch, t2)
+    } else {
+        score_all(solver, &model, data, t2, &mut scratch)
+    };
     let inliers = scratch.iter().map(|&r2| r2 < t2).collect();
     Ok(RansacOutput {
         model: Some(model),

@@ -167,12 +167,13 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             return Ok(Verification::degenerate(n, out.iterations));
         };
         let t2 = out.threshold_sq;
+        // RANSAC's residuals and score stand unless the M-estimator moves the model.
+        let (mut r2, mut msac, mut inliers) = (out.residuals_sq, out.score, out.inliers);
         if let Some(h) = &self.params.huber {
             model = irls_huber(solver, data, &model, t2.sqrt(), h);
+            msac = score_all(solver, &model, data, t2, &mut r2);
+            inliers = r2.iter().map(|&x| x < t2).collect();
         }
-        let mut r2 = vec![0.0; n];
-        let msac = score_all(solver, &model, data, t2, &mut r2);
-        let inliers: Vec<bool> = r2.iter().map(|&x| x < t2).collect();
         let indices: Vec<usize> = (0..n).filter(|&i| inliers[i]).collect();
         let score = match self.params.score {
             ScoreKind::Msac => msac,
