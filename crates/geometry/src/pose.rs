@@ -55,7 +55,12 @@ pub fn depths(
     a: &Vector3<f64>,
     b: &Vector3<f64>,
 ) -> Option<(f64, f64)> {
-    let u = rotation * a;
+    depths_of_rays(&(rotation * a), t, b)
+}
+
+/// Midpoint depths `(λ_a, λ_b)` with `λ_b b ≈ λ_a u + t`, for unit rays `u` (A's bearing rotated into
+/// B's frame) and `b`. `None` when the rays are (nearly) parallel.
+fn depths_of_rays(u: &Vector3<f64>, t: &Vector3<f64>, b: &Vector3<f64>) -> Option<(f64, f64)> {
     let uw = u.dot(b);
     let det = 1.0 - uw * uw;
     if !(det > 1e-12) {
@@ -64,9 +69,7 @@ pub fn depths(
     // Minimize |λa u − λb b + t|²: [1, −uw; −uw, 1] [λa; λb] = [−u·t; b·t].
     let ru = -u.dot(t);
     let rb = b.dot(t);
-    let la = (ru + uw * rb) / det;
-    let lb = (rb + uw * ru) / det;
-    Some((la, lb))
+    Some(((ru + uw * rb) / det, (rb + uw * ru) / det))
 }
 
 /// Whether the correspondence lies in front of both cameras under `(R, t)`.
@@ -136,7 +139,8 @@ fn orthonormalize(m: &Matrix3<f64>) -> Option<Rotation3<f64>> {
         .then(|| Rotation3::from_matrix_unchecked(r))
 }
 
-/// Depths with a rotation given as a (near-orthonormal) matrix; see [`depths`].
+/// Depths with a rotation given as a (near-orthonormal) matrix, whose image of `a` is renormalized;
+/// see [`depths`].
 fn depths_m(
     r: &Matrix3<f64>,
     t: &Vector3<f64>,
@@ -144,15 +148,7 @@ fn depths_m(
     b: &Vector3<f64>,
 ) -> Option<(f64, f64)> {
     let u = r * a;
-    let u = u / u.norm();
-    let uw = u.dot(b);
-    let det = 1.0 - uw * uw;
-    if !(det > 1e-12) {
-        return None;
-    }
-    let ru = -u.dot(t);
-    let rb = b.dot(t);
-    Some(((ru + uw * rb) / det, (rb + uw * ru) / det))
+    depths_of_rays(&(u / u.norm()), t, b)
 }
 
 /// The decomposition of `e` with the most of `indices` in front of both cameras, and that count.
