@@ -140,15 +140,22 @@ fn dehomogenize(path: &Path, line: usize, x: f64, y: f64, w: f64) -> Result<Poin
     Ok(Point2::new(x / w, y / w))
 }
 
+/// Every whitespace-separated number of `text`, whose first line is line `first_line` of `path`
+/// (for error messages).
+fn numbers(path: &Path, text: &str, first_line: usize) -> Result<Vec<f64>, String> {
+    let mut values = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        for token in raw.split_whitespace() {
+            values.push(parse_f64(path, first_line + i, token)?);
+        }
+    }
+    Ok(values)
+}
+
 /// A 3×3 matrix written as 9 whitespace-separated numbers (row-major, any line breaks).
 fn load_matrix3(path: &Path) -> Result<Matrix3<f64>, String> {
     let text = read_text(path)?;
-    let mut values = Vec::with_capacity(9);
-    for (i, raw) in text.lines().enumerate() {
-        for token in raw.split_whitespace() {
-            values.push(parse_f64(path, i + 1, token)?);
-        }
-    }
+    let values = numbers(path, &text, 1)?;
     if values.len() != 9 {
         return Err(format!(
             "{}: expected 9 numbers (3×3 matrix), found {}",
@@ -272,12 +279,7 @@ fn load_opencv_matrix3(path: &Path) -> Result<Matrix3<f64>, String> {
         }
     }
     let (data, first_line) = xml_element(path, &text, "data")?;
-    let mut values = Vec::with_capacity(9);
-    for (i, raw) in data.lines().enumerate() {
-        for token in raw.split_whitespace() {
-            values.push(parse_f64(path, first_line + i, token)?);
-        }
-    }
+    let values = numbers(path, data, first_line)?;
     if values.len() != 9 {
         return Err(format!(
             "{}:{first_line}: <data> holds {} numbers, expected 9",
