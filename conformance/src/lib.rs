@@ -54,6 +54,10 @@ pub use proptest;
 pub use topomap_traits;
 
 pub mod camera;
+pub mod descriptors;
+pub mod features;
+pub mod index;
+pub mod matcher;
 pub mod scene;
 pub mod solver;
 pub mod verifier;

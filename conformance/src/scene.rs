@@ -479,7 +479,7 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 // ---------------------------------------------------------------------------------------------
 
 /// One standard normal deviate (Box–Muller).
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
+pub(crate) fn normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
     let u2: f64 = rng.random::<f64>();
     (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
