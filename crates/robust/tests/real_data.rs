@@ -676,13 +676,8 @@ fn homography_matches_ground_truth_on_magsac_homogr() {
 /// Correspondences from `h_gt`: a grid over A (points mapping inside B), 0.5 px Gaussian noise
 /// on both sides, and as many outliers (uniform over each image) as grid points. Returns the data,
 /// the noise-free grid pairs and the inlier mask.
-fn synthetic_homography_data(
-    h_gt: &Matrix3<f64>,
-    size_a: (u32, u32),
-    size_b: (u32, u32),
-    seed: u64,
-) -> (Correspondences, Vec<PointPair>, Vec<bool>) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+/// A 20×20 grid of image-A points (cell centres) and their GT images in B, for those inside B.
+fn gt_grid(h_gt: &Matrix3<f64>, size_a: (u32, u32), size_b: (u32, u32)) -> Vec<PointPair> {
     let (wa, ha) = (f64::from(size_a.0), f64::from(size_a.1));
     let (wb, hb) = (f64::from(size_b.0), f64::from(size_b.1));
     let inside_b = |p: &Point2<f64>| p.x >= 0.0 && p.y >= 0.0 && p.x <= wb - 1.0 && p.y <= hb - 1.0;
@@ -699,6 +694,19 @@ fn synthetic_homography_data(
             }
         }
     }
+    clean
+}
+
+fn synthetic_homography_data(
+    h_gt: &Matrix3<f64>,
+    size_a: (u32, u32),
+    size_b: (u32, u32),
+    seed: u64,
+) -> (Correspondences, Vec<PointPair>, Vec<bool>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (wa, ha) = (f64::from(size_a.0), f64::from(size_a.1));
+    let (wb, hb) = (f64::from(size_b.0), f64::from(size_b.1));
+    let clean = gt_grid(h_gt, size_a, size_b);
     let mut items: Vec<(Point2<f64>, Point2<f64>, bool)> = clean
         .iter()
         .map(|p| {
@@ -829,6 +837,112 @@ fn homography_graf1_to_graf3() {
         assert!(
             precision >= 0.98 && recall >= 0.98,
             "{name}: precision {precision}, recall {recall}"
+        );
+    }
+}
+
+/// graf and boat end to end on real features: our SIFT on the image files, exact ratio-test
+/// matching (brute force, 0.8), the homography verifier; the estimate against the GT homography.
+#[test]
+fn homography_from_real_sift_matches_on_graf_and_boat() {
+    use topomap_brute::BruteForce;
+    use topomap_features::image_io::load_gray;
+    use topomap_features::sift::{SiftExtractor, SiftParams};
+    use topomap_traits::{FeatureExtractor, MatchParams, Matcher};
+
+    let test = "homography_from_real_sift_matches_on_graf_and_boat";
+    let Some(root) = data_dir(test) else {
+        return;
+    };
+    let mut cases: Vec<(String, PathBuf, PathBuf, Matrix3<f64>)> = Vec::new();
+    let graf = root.join("opencv_samples_pairs");
+    if graf.is_dir() {
+        let h = ok(load_opencv_matrix3(&graf.join("H1to3p.xml")));
+        cases.push((
+            "graf1→graf3".into(),
+            graf.join("graf1.png"),
+            graf.join("graf3.png"),
+            h,
+        ));
+    } else {
+        println!("skipping graf in {test}: ../shared/data/opencv_samples_pairs not found");
+    }
+    let boat = root.join("oxford_affine_boat");
+    if boat.is_dir() {
+        for k in 2..=4 {
+            let h = ok(load_matrix3(&boat.join(format!("H1to{k}p"))));
+            cases.push((
+                format!("boat1→boat{k}"),
+                boat.join("img1.pgm"),
+                boat.join(format!("img{k}.pgm")),
+                h,
+            ));
+        }
+    } else {
+        println!("skipping boat in {test}: ../shared/data/oxford_affine_boat not found");
+    }
+    const GT_PX: f64 = 6.0;
+    let sift = ok(SiftExtractor::new(SiftParams::default()).map_err(|e| e.to_string()));
+    let extract = |p: &Path| {
+        let img = ok(load_gray(p).map_err(|e| e.to_string()));
+        let f = ok(sift.extract(&img).map_err(|e| e.to_string()));
+        (f, (img.width(), img.height()))
+    };
+    // Measured at SEED (matches / inliers / inliers within 6 px of the GT / mean grid transfer
+    // error): graf 699 / 567 / 0.880 / 1.82 px; boat 1→2, 1→3, 1→4: 2667 / 2536, 2023 / 1879,
+    // 880 / 695, all inliers within 6 px of the GT, 0.15 / 0.07 / 0.75 px. graf's strong viewpoint
+    // change leaves 12 % of the 6 px inliers farther than that from the GT. Bounds: verified,
+    // ≥ 400 inliers, ≥ 85 % of them within 6 px (the verifier's threshold) of the GT, grid error
+    // ≤ 2.5 px (the identity is off by 77–307 px).
+    println!(
+        "{:<12} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        "pair", "matches", "inliers", "correct", "grid px", "identity"
+    );
+    for (i, (name, pa, pb, h_gt)) in cases.iter().enumerate() {
+        let (fa, sa) = extract(pa);
+        let (fb, sb) = extract(pb);
+        let matches = ok(BruteForce::new()
+            .match_descriptors(fa.descriptors(), fb.descriptors(), &MatchParams::default())
+            .map_err(|e| e.to_string()));
+        let (a, b): (Vec<Point2<f64>>, Vec<Point2<f64>>) = matches
+            .iter()
+            .map(|m| {
+                let ka = fa.keypoints()[m.query as usize];
+                let kb = fb.keypoints()[m.train as usize];
+                (
+                    Point2::new(f64::from(ka.x), f64::from(ka.y)),
+                    Point2::new(f64::from(kb.x), f64::from(kb.y)),
+                )
+            })
+            .unzip();
+        let data =
+            ok(Correspondences::from_pixels(a.clone(), b.clone()).map_err(|e| e.to_string()));
+        let found = verify(&topomap_robust::homography(), &data, SEED + i as u64, name);
+        assert_eq!(found.outcome, Outcome::Verified, "{name}");
+        let h = model_matrix(&found, name);
+        let inliers: Vec<usize> = (0..a.len()).filter(|&j| found.inliers[j]).collect();
+        let correct = inliers
+            .iter()
+            .filter(|&&j| apply_homography(h_gt, &a[j]).is_some_and(|p| (p - b[j]).norm() < GT_PX))
+            .count();
+        let grid = gt_grid(h_gt, sa, sb);
+        let err = mean_transfer(&h, &grid);
+        let identity = mean_transfer(&Matrix3::identity(), &grid);
+        let frac = correct as f64 / inliers.len().max(1) as f64;
+        println!(
+            "{name:<12} {:>8} {:>8} {:>8.3} {err:>9.3} {identity:>8.1}",
+            matches.len(),
+            inliers.len(),
+            frac
+        );
+        assert!(inliers.len() >= 400, "{name}: {} inliers", inliers.len());
+        assert!(
+            frac >= 0.85,
+            "{name}: only {frac} of the inliers agree with the GT"
+        );
+        assert!(
+            err <= 2.5 && identity > 10.0,
+            "{name}: grid error {err} px (identity {identity})"
         );
     }
 }
