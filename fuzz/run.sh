@@ -11,6 +11,7 @@ RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
 -Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cdebug-assertions -Coverflow-checks" \
     cargo build --release --target "$triple" --target-dir target/cov --bin "$target"
+cargo run --release -q --bin make_seeds   # valid seeds for the loader targets
 mkdir -p "corpus/$target"
 "./target/cov/$triple/release/$target" "corpus/$target" -max_total_time="$seconds" -max_len=4096 \
     -rss_limit_mb=4096
