@@ -29,7 +29,7 @@ use criterion::Criterion;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use topomap_brute::BruteForce;
-use topomap_kdtree::{KdTreeMatcher, KdTreeParams};
+use topomap_kdtree::{Algorithm, KdTreeMatcher, KdTreeParams};
 use topomap_traits::{Matcher, Neighbors2, Sift};
 
 const N_TRAIN: usize = 20_000;
@@ -174,18 +174,53 @@ fn main() {
     let (bmin, bmed) = min_med(bt);
     println!("KD_BRUTE knn2 {bmin:.1}/{bmed:.1}");
     let mut configs = vec![("default", KdTreeParams::default())];
-    for dims in [16usize, 24, 32] {
-        for (candidates, checks) in [(32, 2048), (48, 2048), (48, 3072), (48, 4096), (64, 6144)] {
+    // `KD_CONFIGS="alg:dims:candidates:checks:leaf,…"` (alg: scan, bucket or kiddo) replaces the
+    // built-in sweep.
+    if let Ok(spec) = std::env::var("KD_CONFIGS") {
+        for c in spec.split(',').filter(|c| !c.is_empty()) {
+            let f: Vec<&str> = c.split(':').collect();
+            let num = |i: usize, d: usize| f.get(i).and_then(|v| v.parse().ok()).unwrap_or(d);
+            let d = KdTreeParams::default();
+            let algorithm = match f.first().copied() {
+                Some("bucket") => Algorithm::BucketTree,
+                Some("kiddo") => Algorithm::KiddoKnn,
+                _ => Algorithm::LeafScan,
+            };
             configs.push((
-                "sweep",
+                "config",
                 KdTreeParams {
-                    dims,
-                    candidates,
-                    checks,
-                    ..KdTreeParams::default()
+                    algorithm,
+                    dims: num(1, d.dims),
+                    candidates: num(2, d.candidates),
+                    checks: num(3, d.checks),
+                    leaf_size: num(4, d.leaf_size),
+                    ..d
                 },
             ));
         }
+    } else {
+        for dims in [8usize, 16, 24] {
+            for checks in [2048usize, 3072, 4096] {
+                configs.push((
+                    "sweep",
+                    KdTreeParams {
+                        dims,
+                        checks,
+                        ..KdTreeParams::default()
+                    },
+                ));
+            }
+        }
+        configs.push((
+            "bucket",
+            KdTreeParams {
+                algorithm: Algorithm::BucketTree,
+                dims: 24,
+                candidates: 48,
+                checks: 3584,
+                ..KdTreeParams::default()
+            },
+        ));
     }
     println!(
         "KD_HEADER label dims cand checks leaf | rec@both rec@1 fa% (exact accepts) | build query total | total/brute(min)"
@@ -209,7 +244,8 @@ fn main() {
         let q = quality(&got, &exact);
         let ((b0, b1), (q0, q1), (t0, t1)) = (min_med(tb), min_med(tq), min_med(tt));
         println!(
-            "KD_RESULT {label:7} {:2} {:3} {:5} {:3} | {:.3} {:.3} {:.2} ({}) | {b0:.1}/{b1:.1} {q0:.1}/{q1:.1} {t0:.1}/{t1:.1} | {:.2}",
+            "KD_RESULT {label:7} {:?} {:2} {:3} {:5} {:3} | {:.3} {:.3} {:.2} ({}) | {b0:.1}/{b1:.1} {q0:.1}/{q1:.1} {t0:.1}/{t1:.1} | {:.2} (median {:.2})",
+            p.algorithm,
             p.dims,
             p.candidates,
             p.checks,
@@ -218,7 +254,8 @@ fn main() {
             q.first,
             100.0 * q.false_accepts,
             q.exact_accepts,
-            t0 / bmin
+            t0 / bmin,
+            t1 / bmed
         );
     }
     if std::env::var_os("TOPOMAP_KD_SKIP_CRITERION").is_some() {

@@ -13,11 +13,11 @@
 //!     product, norm and partial sum is an integer below 2^24.
 //! * [`PreparedTrain`] — a train set converted once to the kernel's layout, for matching many query
 //!   sets against it ([`BruteForce::knn2_prepared`]).
-//! * [`knn2_exact_scalar`] — the documented oracle: plain loops, `f64` sums (exact for bytes).
 //! * [`ExhaustiveIndex`] — an [`ImageIndex`](topomap_traits::ImageIndex) that matches a query against every stored image; the
 //!   oracle index for small maps.
 //!
-//! Exactness: for SIFT both kernels are bit-identical to [`knn2_exact_scalar`] (tested). For
+//! Exactness: for SIFT both kernels are bit-identical to the conformance suite's oracle
+//! (`topomap_conformance::descriptors::knn2_oracle`: plain loops, `f64` sums; tested). For
 //! non-integer float descriptors the candidates are ranked by the expanded formula in `f32`, so two
 //! train descriptors whose distances differ by less than its rounding error (≈ 1e-7 · (|q|² + |t|²))
 //! may swap places; the reported distances of the two winners are summed directly.
@@ -48,50 +48,6 @@ use std::marker::PhantomData;
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 use topomap_traits::{Descriptor, Error, Matcher, Neighbors2, Result, Sift};
-
-/// The exact two nearest neighbours by plain loops: the oracle for other matchers' tests.
-///
-/// For each query, every train descriptor's squared Euclidean distance is summed in `f64` from the
-/// `f32` components (exact for byte descriptors such as [`Sift`]); the smallest two are kept with
-/// ties broken by the lower train index and reported as `f32`. Output in query order; empty query →
-/// empty output; empty train → `first = second = None` for every query; one train descriptor →
-/// `second = None`. Non-finite components give unspecified (but non-panicking) results.
-///
-/// Complexity: `O(n · m · DIM)`.
-pub fn knn2_exact_scalar<D: Descriptor>(query: &[D], train: &[D]) -> Vec<Neighbors2> {
-    query
-        .iter()
-        .map(|q| {
-            let mut best: [Option<(u32, f64)>; 2] = [None, None];
-            for (j, t) in train.iter().enumerate() {
-                let d: f64 = q
-                    .components()
-                    .iter()
-                    .zip(t.components())
-                    .map(|(&a, &b)| {
-                        let x = Into::<f32>::into(a) as f64 - Into::<f32>::into(b) as f64;
-                        x * x
-                    })
-                    .sum();
-                let j = j as u32;
-                match best {
-                    [None, _] => best[0] = Some((j, d)),
-                    [Some((_, d1)), _] if d < d1 => {
-                        best[1] = best[0];
-                        best[0] = Some((j, d));
-                    }
-                    [_, None] => best[1] = Some((j, d)),
-                    [_, Some((_, d2))] if d < d2 => best[1] = Some((j, d)),
-                    _ => {}
-                }
-            }
-            Neighbors2 {
-                first: best[0].map(|(j, d)| (j, d as f32)),
-                second: best[1].map(|(j, d)| (j, d as f32)),
-            }
-        })
-        .collect()
-}
 
 /// Block sizes and kernel choice of [`BruteForce`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -459,6 +415,7 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use topomap_conformance::descriptors::knn2_oracle;
     use topomap_traits::{ErrorKind, HasErrorKind, MatchParams};
 
     /// A small float descriptor for the generic path.
@@ -528,7 +485,7 @@ mod tests {
                 for levels in [0u8, 3] {
                     let q = sifts(&mut rng, n, levels);
                     let t = sifts(&mut rng, m, levels);
-                    let want = knn2_exact_scalar(&q, &t);
+                    let want = knn2_oracle(&q, &t);
                     for b in matchers() {
                         let got = b.knn2(&q, &t).unwrap();
                         assert_eq!(got, want, "n={n} m={m} levels={levels} {:?}", b.params());
@@ -558,7 +515,7 @@ mod tests {
         let a = int.knn2(&q, &t).unwrap();
         let b = flt.knn2(&q, &t).unwrap();
         assert_eq!(a, b);
-        assert_eq!(a, knn2_exact_scalar(&q, &t));
+        assert_eq!(a, knn2_oracle(&q, &t));
         // The distances are the exact integers of `Sift::distance_sq`.
         for (i, nb) in a.iter().enumerate() {
             let (j, d) = nb.first.unwrap();
@@ -573,7 +530,7 @@ mod tests {
         let a = Sift([9; 128]);
         let b = Sift([10; 128]);
         let train = vec![b, a, b, a, a];
-        let oracle = knn2_exact_scalar(&[a, b], &train);
+        let oracle = knn2_oracle(&[a, b], &train);
         assert_eq!(oracle[0].first, Some((1, 0.0)));
         assert_eq!(oracle[0].second, Some((3, 0.0)));
         for m in matchers() {
@@ -630,7 +587,7 @@ mod tests {
             };
             let q = mk(&mut rng, n);
             let t = mk(&mut rng, m);
-            let want = knn2_exact_scalar(&q, &t);
+            let want = knn2_oracle(&q, &t);
             for b in matchers() {
                 assert_eq!(b.knn2(&q, &t).unwrap(), want, "n={n} m={m}");
             }
@@ -647,7 +604,7 @@ mod tests {
         };
         let q = mk(&mut rng, 100);
         let t = mk(&mut rng, 400);
-        let want = knn2_exact_scalar(&q, &t);
+        let want = knn2_oracle(&q, &t);
         let got = BruteForce::new().knn2(&q, &t).unwrap();
         for (g, w) in got.iter().zip(&want) {
             let (gf, wf) = (g.first.unwrap(), w.first.unwrap());

@@ -140,6 +140,51 @@ pub(crate) fn bucket_block<const D: usize>(
     crate::matcher::bucket_block(t, pca, train, q, p, out)
 }
 
+/// [`crate::Pca::project_fast`] with `W` lanes, compiled for the best SIMD level (identical
+/// results on every path: fixed order, no contraction).
+#[inline]
+pub(crate) fn project_lanes<const W: usize>(
+    pca: &crate::pca::Pca,
+    ds: &[topomap_traits::Sift],
+) -> Vec<[f32; crate::pca::MAX_DIMS]> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx512f() {
+            // SAFETY: `has_avx512f` checked at run time that the CPU supports AVX-512F.
+            return unsafe { simd_levels::project_avx512::<W>(pca, ds) };
+        }
+        if has_avx2() {
+            // SAFETY: `has_avx2` checked at run time that the CPU supports AVX2.
+            return unsafe { simd_levels::project_avx2::<W>(pca, ds) };
+        }
+    }
+    pca.project_lanes_body::<W>(ds)
+}
+
+/// [`crate::scan::leaf_keys_body`] compiled for the best SIMD level (identical results).
+#[inline]
+pub(crate) fn leaf_keys(
+    lo: &[f32],
+    hi: &[f32],
+    centre: &[f32],
+    dims: usize,
+    q: &[f32; crate::pca::MAX_DIMS],
+    key: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx512f() {
+            // SAFETY: `has_avx512f` checked at run time that the CPU supports AVX-512F.
+            return unsafe { simd_levels::leaf_keys_avx512(lo, hi, centre, dims, q, key) };
+        }
+        if has_avx2() {
+            // SAFETY: `has_avx2` checked at run time that the CPU supports AVX2.
+            return unsafe { simd_levels::leaf_keys_avx2(lo, hi, centre, dims, q, key) };
+        }
+    }
+    crate::scan::leaf_keys_body(lo, hi, centre, dims, q, key)
+}
+
 /// Builds a [`crate::forest::BucketTree`] (projection included) compiled for the best SIMD level;
 /// bit-identical on every path (see [`bucket_block`]).
 #[inline]
@@ -208,6 +253,46 @@ mod simd_levels {
         out: &mut Vec<Neighbors2>,
     ) {
         bucket_block(t, pca, train, q, p, out)
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn project_avx512<const W: usize>(
+        pca: &Pca,
+        ds: &[Sift],
+    ) -> Vec<[f32; crate::pca::MAX_DIMS]> {
+        pca.project_lanes_body::<W>(ds)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) fn project_avx2<const W: usize>(
+        pca: &Pca,
+        ds: &[Sift],
+    ) -> Vec<[f32; crate::pca::MAX_DIMS]> {
+        pca.project_lanes_body::<W>(ds)
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn leaf_keys_avx512(
+        lo: &[f32],
+        hi: &[f32],
+        centre: &[f32],
+        dims: usize,
+        q: &[f32; crate::pca::MAX_DIMS],
+        key: &mut [f32],
+    ) {
+        crate::scan::leaf_keys_body(lo, hi, centre, dims, q, key)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) fn leaf_keys_avx2(
+        lo: &[f32],
+        hi: &[f32],
+        centre: &[f32],
+        dims: usize,
+        q: &[f32; crate::pca::MAX_DIMS],
+        key: &mut [f32],
+    ) {
+        crate::scan::leaf_keys_body(lo, hi, centre, dims, q, key)
     }
 
     #[target_feature(enable = "avx512f")]

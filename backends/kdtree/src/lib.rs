@@ -11,32 +11,33 @@
 //! Ties are broken by the lower train index. Everything is deterministic: there is no random
 //! choice, and results are bit-identical with any rayon thread count.
 //!
-//! ## [`KdTreeMatcher`] — method
+//! ## [`KdTreeMatcher`] — method (default [`Algorithm::LeafScan`])
 //!
 //! 1. **PCA** ([`Pca::fit`]): mean and the `dims` leading eigenvectors of the covariance of an
 //!    evenly strided subset (`pca_sample`, default 1024) of the train descriptors (nalgebra
-//!    `SymmetricEigen` on the 128×128 covariance). The projection is orthonormal, so projected
-//!    distances are lower bounds of the exact ones.
-//! 2. **Bucket kd-tree** in the projected space (Friedman, Bentley & Finkel 1977): median splits
-//!    along the widest dimension down to leaves of at most `leaf_size` points, each leaf stored as
-//!    16-point structure-of-arrays blocks.
-//! 3. **Search** per query: leaves are visited best-bin-first (Arya & Mount 1993; Beis & Lowe
-//!    1997) by increasing distance from the projected query to their bounding box, scanning their
-//!    blocks (AVX-512/AVX2 when the CPU has them; identical results either way) for the
-//!    `candidates` projected nearest neighbours. Partial sums over the leading dimensions drop a
-//!    block early; the search stops when the next box is farther than the current
-//!    `candidates`-th projected distance (then the projected top-`candidates` is exact) or after
-//!    `checks` scanned points.
-//! 4. **Exact re-rank** of the candidates in 128-d with integer distances → the two nearest.
+//!    `SymmetricEigen` on the 128×128 covariance).
+//! 2. **Partition**: median splits of the projected train points along the widest dimension
+//!    (Friedman, Bentley & Finkel 1977), at multiples of 64 points, down to leaves of at most
+//!    `leaf_size` points; each leaf's descriptors are packed for an AVX-512 VNNI integer kernel
+//!    (the layout of `topomap-brute`'s exact kernel).
+//! 3. **Leaf choice** per query: the leaves by increasing squared distance from the projected
+//!    query to their bounding box (ties: distance to the centroid, then leaf index) until
+//!    `checks` points are covered.
+//! 4. **Exact scan**: the queries visiting a leaf are batched (6 at a time against 64 points per
+//!    tile, `vpdpbusd`, exact `i32`), so every visited point's 128-d distance is exact; the two
+//!    nearest over the visited leaves are returned (ties by lower train index). This is an
+//!    inverted-file (IVF) search with kd-tree cells. Without VNNI a scalar kernel gives the
+//!    identical result (tested).
 //!
-//! When `candidates ≥` the train size, the search is exhaustive and the result equals the exact
-//! brute force (tested). [`Algorithm::KiddoKnn`] replaces steps 2–3 by kiddo's exact
-//! `ImmutableKdTree` k-nearest search (exact in the projected space, but 5–20× slower at 16–32
-//! dimensions: a kd-tree's exact search degenerates there). [`KdTreeMatcher::build`] returns a
-//! reusable [`KdTrainIndex`]; [`Matcher::knn2`](topomap_traits::Matcher::knn2) builds and
-//! queries (its time includes the build).
+//! When `checks ≥` the train size every leaf is scanned and the result equals the exact brute
+//! force (tested, with duplicates). [`Algorithm::BucketTree`] (the previous default) searches
+//! the same kind of tree best-bin-first in the projected space for `candidates` neighbours and
+//! re-ranks them exactly; [`Algorithm::KiddoKnn`] uses kiddo's exact projected k-nearest search.
+//! [`KdTreeMatcher::build`] returns a reusable [`KdTrainIndex`];
+//! [`Matcher::knn2`](topomap_traits::Matcher::knn2) builds and queries (its time includes the
+//! build).
 //!
-//! ## Measured quality (defaults: `dims 24, candidates 48, checks 3584, leaf_size 128`)
+//! ## Measured quality (defaults: `LeafScan, dims 16, checks 4096, leaf_size 128`)
 //!
 //! Definitions (benches/benches/kdtree.rs): *recall@both* = fraction of queries whose returned
 //! first and second train indices are the exact first and second (ties by lower index);
@@ -45,10 +46,11 @@
 //! index, as a fraction of the exact accepts.
 //!
 //! OpenCV SIFT descriptors, 20 000 train (boat img1+img3, graf1+graf3), 2 000 queries of boat
-//! img2 (not in train): recall@both 0.958, recall@1 0.985, false accepts 0 of 680 exact accepts.
-//! Synthetic isotropic Gaussian clusters are the worst case for the projection: queries without
-//! a true match there find both neighbours only rarely (≈ 0.02), queries with one nearly always
-//! (≥ 0.99; tested with bound 0.97).
+//! img2 (not in train): recall@both 0.968, recall@1 0.986, false accepts 0 of 680 exact accepts,
+//! build + query ≈ 19 ms on one thread (brute force ≈ 26–34 ms on the same noisy machine).
+//! With ~49 000 train and the same fixed `checks`, recall@both drops to 0.925 (raise `checks`
+//! with the train size). Synthetic isotropic Gaussian clusters are the worst case for the
+//! projection; queries with a true match find both neighbours nearly always (tested, ≥ 0.97).
 //!
 //! ## [`KdTreeIndex`]
 //!
@@ -76,6 +78,8 @@ mod forest;
 mod index;
 mod matcher;
 mod pca;
+mod scan;
+mod vnni;
 
 pub use dist::{dist_sq_u8, dist_sq_u8_scalar};
 pub use index::{KdIndexParams, KdTreeIndex};

@@ -9,32 +9,40 @@ use topomap_traits::{Error, Matcher, Neighbors2, Result, Sift};
 use crate::dist::{Top2, dist_sq_u8};
 use crate::forest::{BucketTree, Scratch};
 use crate::pca::{Pca, SUPPORTED_DIMS};
+use crate::scan::LeafScan;
 
 /// How candidates are found in the projected space.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Algorithm {
     /// Bucket kd-tree (median splits, leaves of `leaf_size` points in SIMD blocks), leaves
     /// visited best-bin-first, at most `checks` points scanned. The default: fast.
-    #[default]
     BucketTree,
     /// kiddo's exact k-nearest search (`ImmutableKdTree`) in the projected space. Kept for
     /// comparison: exact in the projected space, but slow above 8 projected dimensions.
     KiddoKnn,
+    /// Leaf scan: the bucket kd-tree's leaves (at most `leaf_size` points, a multiple of 64)
+    /// nearest to the projected query, by box distance, until `checks` points are covered,
+    /// scanned exactly in 128-d with the integer brute-force kernel, queries batched per leaf.
+    /// `candidates` is not used. The default: about 2× faster than `BucketTree` at equal recall.
+    #[default]
+    LeafScan,
 }
 
 /// Parameters of [`KdTreeMatcher`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KdTreeParams {
-    /// Projected (PCA) dimensions; one of [`SUPPORTED_DIMS`](crate::SUPPORTED_DIMS). Default 24.
+    /// Projected (PCA) dimensions; one of [`SUPPORTED_DIMS`](crate::SUPPORTED_DIMS). Default 16.
     pub dims: usize,
     /// Nearest neighbours in the projected space re-ranked exactly in 128-d (≥ 2). When
-    /// `candidates ≥` the train size the search is exhaustive and exact. Default 48.
+    /// `candidates ≥` the train size the search is exhaustive and exact. Default 48 (not used by
+    /// `LeafScan`).
     pub candidates: usize,
     /// Budget of train points whose projected distance is computed per query (≥ 1; checked
-    /// between leaves, so up to one leaf more is scanned; `BucketTree` only; the analogue of
-    /// FLANN's `checks`). Default 3584.
+    /// between leaves, so up to one leaf more is scanned; the analogue of FLANN's `checks`). For
+    /// `LeafScan` the points are scanned exactly in 128-d; `checks ≥` the train size is exact.
+    /// Default 4096.
     pub checks: usize,
-    /// Largest leaf (1…65 536 points; `BucketTree` only). Default 128.
+    /// Largest leaf (1…65 536 points; `LeafScan` rounds it up to a multiple of 64). Default 128.
     pub leaf_size: usize,
     /// Largest number of train descriptors the PCA is fitted on (an evenly strided subset; 2…
     /// [`Pca::MAX_SAMPLE`]). Default 1024.
@@ -46,12 +54,12 @@ pub struct KdTreeParams {
 impl Default for KdTreeParams {
     fn default() -> Self {
         KdTreeParams {
-            dims: 24,
+            dims: 16,
             candidates: 48,
-            checks: 3584,
+            checks: 4096,
             leaf_size: 128,
             pca_sample: 1024,
-            algorithm: Algorithm::BucketTree,
+            algorithm: Algorithm::LeafScan,
         }
     }
 }
@@ -197,8 +205,14 @@ impl KdTreeMatcher {
         }
         let n = train.len().min(self.params.pca_sample);
         let sample: Vec<Sift> = (0..n).map(|i| train[(i * train.len()) / n]).collect();
-        let pca = Pca::fit(&sample, self.params.dims)?;
+        let pca = match self.params.algorithm {
+            Algorithm::LeafScan => Pca::fit_leading(&sample, self.params.dims)?,
+            _ => Pca::fit(&sample, self.params.dims)?,
+        };
         let search = match self.params.algorithm {
+            Algorithm::LeafScan => {
+                Search::Scan(LeafScan::build(&pca, train, self.params.leaf_size)?)
+            }
             Algorithm::BucketTree => {
                 Search::Bucket(Bucket::build(&pca, train, self.params.leaf_size)?)
             }
@@ -221,6 +235,7 @@ pub struct KdTrainIndex {
 }
 
 enum Search {
+    Scan(LeafScan),
     Bucket(Bucket),
     Kiddo(Tree),
 }
@@ -305,6 +320,21 @@ impl KdTrainIndex {
     /// ties are broken by lower train index among the candidates. Runs in parallel over queries
     /// (rayon); the result does not depend on the thread count.
     pub fn knn2(&self, query: &[Sift]) -> Result<Vec<Neighbors2>> {
+        if let Some((pca, Search::Scan(s))) = &self.search {
+            let blocks: Vec<Result<Vec<Neighbors2>>> = query
+                .par_chunks(SCAN_BLOCK)
+                .map(|qs| {
+                    let mut top = Vec::with_capacity(qs.len());
+                    s.knn2_block(pca, qs, self.params.checks, &mut top)?;
+                    Ok(top.into_iter().map(Top2::to_neighbors).collect())
+                })
+                .collect();
+            let mut out = Vec::with_capacity(query.len());
+            for b in blocks {
+                out.extend(b?);
+            }
+            return Ok(out);
+        }
         let k = self.params.candidates.min(self.train.len());
         let exhaustive = k >= self.train.len();
         let blocks: Vec<Vec<Neighbors2>> = query
@@ -347,6 +377,8 @@ impl KdTrainIndex {
 
 /// Queries per rayon task.
 const QUERY_BLOCK: usize = 32;
+/// Queries per rayon task of the leaf scan (batched per leaf; results do not depend on it).
+const SCAN_BLOCK: usize = 1024;
 
 impl Matcher<Sift> for KdTreeMatcher {
     fn name(&self) -> &str {
@@ -465,9 +497,15 @@ pub(crate) mod tests {
         ok as f64 / ex.len().max(1) as f64
     }
 
-    fn both_algorithms() -> [KdTreeParams; 2] {
+    fn both_algorithms() -> [KdTreeParams; 3] {
         [
             KdTreeParams::default(),
+            KdTreeParams {
+                algorithm: Algorithm::BucketTree,
+                dims: 24,
+                checks: 3584,
+                ..KdTreeParams::default()
+            },
             KdTreeParams {
                 algorithm: Algorithm::KiddoKnn,
                 dims: 8,
@@ -520,6 +558,23 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn leaf_scan_is_exact_when_checks_cover_train() {
+        // Duplicates in several leaves exercise the tie rule across leaves.
+        let mut train = clustered(2500, 20, 8.0, 61);
+        let dup: Vec<Sift> = train[..300].to_vec();
+        train.extend(dup);
+        let mut query = perturbed(&train[..150], 3.0, 62);
+        query.extend_from_slice(&train[..50]);
+        query.extend(random_uniform(20, 63));
+        let m = KdTreeMatcher::new(KdTreeParams {
+            checks: train.len(),
+            ..KdTreeParams::default()
+        })
+        .unwrap();
+        assert_eq!(m.knn2(&query, &train).unwrap(), oracle(&query, &train));
     }
 
     #[test]

@@ -193,6 +193,142 @@ impl Pca {
     }
 }
 
+impl Pca {
+    /// Like [`Pca::fit`], but finds only the leading `dims` components, by subspace iteration
+    /// (Golub & Van Loan, §8.2.4: `Q ← qr(Σ·Q)`, `ITER` steps from the coordinate axes of the
+    /// largest variances, `dims + 8` columns) and a Rayleigh–Ritz step, instead of the full
+    /// 128×128 eigen-decomposition: about 4× faster, with components that approximate the
+    /// leading eigenvectors (orthonormal to rounding). Deterministic. Errors: as [`Pca::fit`].
+    pub fn fit_leading(sample: &[Sift], dims: usize) -> Result<Pca> {
+        const ITER: usize = 6;
+        if !SUPPORTED_DIMS.contains(&dims) {
+            return Err(Error::invalid(format!(
+                "PCA dims must be one of {SUPPORTED_DIMS:?}, got {dims}"
+            )));
+        }
+        if sample.len() < 2 {
+            return Err(Error::too_few(format!(
+                "PCA needs at least 2 descriptors, got {}",
+                sample.len()
+            )));
+        }
+        let n = sample.len().min(Self::MAX_SAMPLE);
+        let pick = |i: usize| &sample[(i * sample.len()) / n];
+        let mut sum = [0u64; 128];
+        for i in 0..n {
+            for (s, &v) in sum.iter_mut().zip(pick(i).0.iter()) {
+                *s += v as u64;
+            }
+        }
+        let mut mean = [0f32; 128];
+        for (m, s) in mean.iter_mut().zip(sum.iter()) {
+            *m = (*s as f64 / n as f64) as f32;
+        }
+        let x = DMatrix::<f32>::from_fn(128, n, |r, c| pick(c).0[r] as f32 - mean[r]);
+        let gram = &x * x.transpose();
+        let cov = DMatrix::<f64>::from_fn(128, 128, |r, c| {
+            0.5 * (gram[(r, c)] as f64 + gram[(c, r)] as f64) / n as f64
+        });
+        let total_variance: f64 = (0..128).map(|i| cov[(i, i)].max(0.0)).sum();
+        let p = (dims + 8).min(128);
+        let mut axes: Vec<usize> = (0..128).collect();
+        axes.sort_by(|&a, &b| cov[(b, b)].total_cmp(&cov[(a, a)]).then(a.cmp(&b)));
+        let mut q = DMatrix::<f64>::zeros(128, p);
+        for (j, &a) in axes.iter().take(p).enumerate() {
+            q[(a, j)] = 1.0;
+        }
+        for _ in 0..ITER {
+            let z = &cov * &q;
+            q = z.qr().q();
+        }
+        let t = q.transpose() * &cov * &q;
+        let t = DMatrix::<f64>::from_fn(p, p, |r, c| 0.5 * (t[(r, c)] + t[(c, r)]));
+        let eig = SymmetricEigen::new(t);
+        let u = &q * &eig.eigenvectors;
+        if eig.eigenvalues.iter().any(|v| !v.is_finite()) || u.iter().any(|v| !v.is_finite()) {
+            return Err(Error::degenerate("PCA subspace iteration is not finite"));
+        }
+        let mut order: Vec<usize> = (0..p).collect();
+        order.sort_by(|&a, &b| {
+            eig.eigenvalues[b]
+                .total_cmp(&eig.eigenvalues[a])
+                .then(a.cmp(&b))
+        });
+        let mut rows = Vec::with_capacity(dims);
+        let mut eigenvalues = Vec::with_capacity(dims);
+        for &j in order.iter().take(dims) {
+            let col = u.column(j);
+            let mut big = 0usize;
+            for r in 0..128 {
+                if col[r].abs() > col[big].abs() {
+                    big = r;
+                }
+            }
+            let sign = if col[big] < 0.0 { -1.0 } else { 1.0 };
+            let mut row = [0f32; 128];
+            for (r, v) in row.iter_mut().enumerate() {
+                *v = (sign * col[r]) as f32;
+            }
+            rows.push(row);
+            eigenvalues.push(eig.eigenvalues[j].max(0.0));
+        }
+        Ok(Pca {
+            mean,
+            rows,
+            eigenvalues,
+            total_variance,
+        })
+    }
+}
+
+impl Pca {
+    /// Projects many descriptors into arrays of [`MAX_DIMS`] values (the first
+    /// [`dims`](Pca::dims) set, the rest zero) with a direct loop: `y = R·x − R·μ`, four
+    /// independent accumulators of `W ≥ dims` lanes (vectorizes). Fixed operation order, no
+    /// contraction, so identical on every SIMD level; the values can differ from
+    /// [`project_into`](Pca::project_into) in the last bits. `O(n · 128 · W)`.
+    pub(crate) fn project_fast(&self, ds: &[Sift]) -> Vec<[f32; MAX_DIMS]> {
+        match self.rows.len() {
+            0..=8 => crate::dist::project_lanes::<8>(self, ds),
+            9..=16 => crate::dist::project_lanes::<16>(self, ds),
+            _ => crate::dist::project_lanes::<32>(self, ds),
+        }
+    }
+
+    /// Generic body of [`project_fast`](Pca::project_fast) (inlined into SIMD-level wrappers).
+    #[inline(always)]
+    pub(crate) fn project_lanes_body<const W: usize>(&self, ds: &[Sift]) -> Vec<[f32; MAX_DIMS]> {
+        let mut rt = [[0f32; W]; 128];
+        let mut off = [0f32; W];
+        for (k, row) in self.rows.iter().enumerate().take(W) {
+            for j in 0..128 {
+                rt[j][k] = row[j];
+            }
+            off[k] = dot128(row, &self.mean);
+        }
+        let mut out = vec![[0f32; MAX_DIMS]; ds.len()];
+        for (o, d) in out.iter_mut().zip(ds) {
+            let mut xf = [0f32; 128];
+            for (x, &v) in xf.iter_mut().zip(d.0.iter()) {
+                *x = v as f32;
+            }
+            let mut acc = [[0f32; W]; 4];
+            for (x4, r4) in xf.chunks_exact(4).zip(rt.chunks_exact(4)) {
+                for a in 0..4 {
+                    let x = x4[a];
+                    for k in 0..W {
+                        acc[a][k] += x * r4[a][k];
+                    }
+                }
+            }
+            for k in 0..W.min(MAX_DIMS).min(self.rows.len()) {
+                o[k] = ((acc[0][k] + acc[1][k]) + (acc[2][k] + acc[3][k])) - off[k];
+            }
+        }
+        out
+    }
+}
+
 /// 128-term dot product with 8 independent accumulators (vectorizes; fixed summation order).
 #[inline(always)]
 fn dot128(a: &[f32; 128], b: &[f32; 128]) -> f32 {
@@ -249,6 +385,26 @@ mod tests {
                 assert!((one[k] - proj[i][k]).abs() < 1e-2);
             }
         }
+    }
+
+    #[test]
+    fn leading_fit_spans_the_leading_subspace() {
+        let s = clustered(3000, 10, 10.0, 4);
+        let full = Pca::fit(&s[..1024], 16).unwrap();
+        let fast = Pca::fit_leading(&s[..1024], 16).unwrap();
+        assert_eq!(fast, Pca::fit_leading(&s[..1024], 16).unwrap());
+        for i in 0..16 {
+            for j in 0..16 {
+                let d: f64 = (0..128)
+                    .map(|k| fast.rows[i][k] as f64 * fast.rows[j][k] as f64)
+                    .sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((d - want).abs() < 1e-4, "{i} {j} {d}");
+            }
+        }
+        // Captured variance close to the exact leading components'.
+        let (a, b) = (fast.explained_variance(), full.explained_variance());
+        assert!(a <= b + 1e-6 && a >= 0.97 * b, "{a} {b}");
     }
 
     #[test]
