@@ -2,7 +2,7 @@
 //! window, Gaussian weight, trilinear interpolation into the spatial × orientation histogram,
 //! normalize → clip 0.2 → renormalize, ×512 and saturate to bytes; optional RootSIFT.
 
-use super::orientation::{Scratch, fast_atan2_deg, reserve, row_segments};
+use super::orientation::{Scratch, fast_atan2_deg, reserve, weighted_gradients};
 use super::scale_space::Plane;
 
 /// Spatial cells per side.
@@ -110,30 +110,21 @@ pub(crate) fn describe_impl(
             continue;
         }
         let len = (jhi - jlo + 1) as usize;
-        let [up, mid, down] =
-            row_segments(img, y as usize, c as isize + jlo - 1, len + 2, &mut s.rows);
         let wj = &s.wc[(jlo + radius) as usize..(jlo + radius) as usize + len];
-        let (mid_l, mid_r, up_c, down_c) = (
-            &mid[..len],
-            &mid[2..len + 2],
-            &up[1..len + 1],
-            &down[1..len + 1],
-        );
         // gradients and weights into buffers padded to a multiple of 8 (padding has zero weight and
         // is never scattered), so that the main loop runs in whole 8-lane blocks
-        let len8 = (len + 7) & !7;
+        let len8 = weighted_gradients(
+            img,
+            y as usize,
+            c as isize + jlo,
+            len,
+            wi,
+            wj,
+            &mut s.rows,
+            &mut s.g,
+        );
         let [gxb, gyb, wtb] = &mut s.g;
         let (gxb, gyb, wtb) = (&mut gxb[..len8], &mut gyb[..len8], &mut wtb[..len8]);
-        for t in 0..len {
-            gxb[t] = mid_r[t] - mid_l[t];
-            gyb[t] = up_c[t] - down_c[t];
-            wtb[t] = wi * wj[t];
-        }
-        for t in len..len8 {
-            gxb[t] = 0.0;
-            gyb[t] = 0.0;
-            wtb[t] = 0.0;
-        }
         let [v0, v1, v2, v3, v4, v5, v6, v7] = &mut s.v;
         let (v0, v1, v2, v3) = (
             &mut v0[..len8],

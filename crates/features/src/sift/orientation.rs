@@ -73,6 +73,45 @@ pub(crate) fn row_segments<'a>(
     [&a[..], &b[..], &c[..]]
 }
 
+/// Central-difference gradients `(gx, gy)` of row `y` at columns `x0 .. x0 + len` (wrapping like
+/// [`row_segments`]) and the sample weights `wi · wj[t]`, written to `g = [gx, gy, weight]` and
+/// padded with zeros to a whole number of 8-lane blocks; returns the padded length. The buffers
+/// must hold that many elements ([`reserve`]).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn weighted_gradients(
+    img: &Plane,
+    y: usize,
+    x0: isize,
+    len: usize,
+    wi: f32,
+    wj: &[f32],
+    rows: &mut [Vec<f32>; 3],
+    g: &mut [Vec<f32>; 3],
+) -> usize {
+    let [up, mid, down] = row_segments(img, y, x0 - 1, len + 2, rows);
+    let (mid_l, mid_r, up_c, down_c) = (
+        &mid[..len],
+        &mid[2..len + 2],
+        &up[1..len + 1],
+        &down[1..len + 1],
+    );
+    let len8 = (len + 7) & !7;
+    let [gxb, gyb, wtb] = g;
+    let (gxb, gyb, wtb) = (&mut gxb[..len8], &mut gyb[..len8], &mut wtb[..len8]);
+    for t in 0..len {
+        gxb[t] = mid_r[t] - mid_l[t];
+        gyb[t] = up_c[t] - down_c[t];
+        wtb[t] = wi * wj[t];
+    }
+    for t in len..len8 {
+        gxb[t] = 0.0;
+        gyb[t] = 0.0;
+        wtb[t] = 0.0;
+    }
+    len8
+}
+
 /// Ensures every buffer of `s.v` and `s.idx` holds at least `n` elements.
 pub(crate) fn reserve(s: &mut Scratch, n: usize) {
     for v in s.v.iter_mut().chain(s.g.iter_mut()) {
@@ -143,29 +182,20 @@ pub(crate) fn dominant_orientations_impl(
             continue;
         }
         let wi = s.wr[(i + rad) as usize];
-        let [up, mid, down] =
-            row_segments(img, y as usize, c as isize + jlo - 1, len + 2, &mut s.rows);
         let wj = &s.wc[(jlo + rad) as usize..(jlo + rad) as usize + len];
-        let (mid_l, mid_r, up_c, down_c) = (
-            &mid[..len],
-            &mid[2..len + 2],
-            &up[1..len + 1],
-            &down[1..len + 1],
-        );
         // inputs padded to whole 8-lane blocks (padding has zero magnitude and is not binned)
-        let len8 = (len + 7) & !7;
+        let len8 = weighted_gradients(
+            img,
+            y as usize,
+            c as isize + jlo,
+            len,
+            wi,
+            wj,
+            &mut s.rows,
+            &mut s.g,
+        );
         let [gxb, gyb, wtb] = &mut s.g;
         let (gxb, gyb, wtb) = (&mut gxb[..len8], &mut gyb[..len8], &mut wtb[..len8]);
-        for t in 0..len {
-            gxb[t] = mid_r[t] - mid_l[t];
-            gyb[t] = up_c[t] - down_c[t];
-            wtb[t] = wi * wj[t];
-        }
-        for t in len..len8 {
-            gxb[t] = 0.0;
-            gyb[t] = 0.0;
-            wtb[t] = 0.0;
-        }
         let [bins, mags, ..] = &mut s.v;
         let (bins, mags) = (&mut bins[..len8], &mut mags[..len8]);
         for blk in 0..len8 / 8 {
