@@ -13,16 +13,16 @@
 //!
 //! ## [`KdTreeMatcher`] — method (default [`Algorithm::LeafScan`])
 //!
-//! 1. **PCA** ([`Pca::fit`]): mean and the `dims` leading eigenvectors of the covariance of an
-//!    evenly strided subset (`pca_sample`, default 1024) of the train descriptors (nalgebra
-//!    `SymmetricEigen` on the 128×128 covariance).
-//! 2. **Partition**: median splits of the projected train points along the widest dimension
-//!    (Friedman, Bentley & Finkel 1977), at multiples of 64 points, down to leaves of at most
-//!    `leaf_size` points; each leaf's descriptors are packed for an AVX-512 VNNI integer kernel
-//!    (the layout of `topomap-brute`'s exact kernel).
-//! 3. **Leaf choice** per query: the leaves by increasing squared distance from the projected
-//!    query to their bounding box (ties: distance to the centroid, then leaf index) until
-//!    `checks` points are covered.
+//! 1. **PCA** ([`Pca::fit_leading`]): mean and the `dims` leading principal axes of the
+//!    covariance of an evenly strided subset (`pca_sample`, default 1024) of the train
+//!    descriptors, by subspace iteration and a Rayleigh–Ritz step.
+//! 2. **Partition** (a PCA tree): median splits of the projected train points, along principal
+//!    axis `depth mod dims`, at multiples of 64 points, down to leaves of at most `leaf_size`
+//!    points; each leaf's descriptors are packed for an AVX-512 VNNI integer kernel (the layout
+//!    of `topomap-brute`'s exact kernel), with its projected bounding box and centroid.
+//! 3. **Leaf choice** per query: the `⌈checks · leaves / n⌉` leaves with the smallest key
+//!    `box² + ¼·centroid²` (squared distances from the projected query to the leaf's bounding
+//!    box and centroid; ties by leaf index), i.e. about `checks` points.
 //! 4. **Exact scan**: the queries visiting a leaf are batched (6 at a time against 64 points per
 //!    tile, `vpdpbusd`, exact `i32`), so every visited point's 128-d distance is exact; the two
 //!    nearest over the visited leaves are returned (ties by lower train index). This is an
@@ -37,7 +37,7 @@
 //! [`Matcher::knn2`](topomap_traits::Matcher::knn2) builds and queries (its time includes the
 //! build).
 //!
-//! ## Measured quality (defaults: `LeafScan, dims 16, checks 4096, leaf_size 128`)
+//! ## Measured quality (defaults: `LeafScan, dims 12, checks 3072, leaf_size 128`)
 //!
 //! Definitions (benches/benches/kdtree.rs): *recall@both* = fraction of queries whose returned
 //! first and second train indices are the exact first and second (ties by lower index);
@@ -46,11 +46,12 @@
 //! index, as a fraction of the exact accepts.
 //!
 //! OpenCV SIFT descriptors, 20 000 train (boat img1+img3, graf1+graf3), 2 000 queries of boat
-//! img2 (not in train): recall@both 0.968, recall@1 0.986, false accepts 0 of 680 exact accepts,
-//! build + query ≈ 19 ms on one thread (brute force ≈ 26–34 ms on the same noisy machine).
-//! With ~49 000 train and the same fixed `checks`, recall@both drops to 0.925 (raise `checks`
-//! with the train size). Synthetic isotropic Gaussian clusters are the worst case for the
-//! projection; queries with a true match find both neighbours nearly always (tested, ≥ 0.97).
+//! img2 (not in train): recall@both ≈ 0.96, recall@1 ≈ 0.98, no false accepts of 680 exact
+//! accepts, build + query ≈ 13–15 ms on one thread, about half of the exact VNNI brute force
+//! (≈ 26 ms). With ~49 000 train and the same fixed `checks`, recall@both drops to ≈ 0.91
+//! (raise `checks` with the train size). Synthetic isotropic Gaussian clusters are the worst
+//! case for the projection; queries with a true match find both neighbours nearly always
+//! (tested, ≥ 0.97).
 //!
 //! ## [`KdTreeIndex`]
 //!

@@ -1,4 +1,5 @@
-//! The approximate matcher: PCA projection, kiddo k-nearest candidates, exact re-rank.
+//! The approximate matcher: PCA projection, then a leaf scan (default), a bucket kd-tree or
+//! kiddo k-nearest candidates with an exact re-rank.
 
 use std::num::NonZeroUsize;
 
@@ -20,10 +21,11 @@ pub enum Algorithm {
     /// kiddo's exact k-nearest search (`ImmutableKdTree`) in the projected space. Kept for
     /// comparison: exact in the projected space, but slow above 8 projected dimensions.
     KiddoKnn,
-    /// Leaf scan: the bucket kd-tree's leaves (at most `leaf_size` points, a multiple of 64)
-    /// nearest to the projected query, by box distance, until `checks` points are covered,
-    /// scanned exactly in 128-d with the integer brute-force kernel, queries batched per leaf.
-    /// `candidates` is not used. The default: about 2× faster than `BucketTree` at equal recall.
+    /// Leaf scan: the leaves (at most `leaf_size` points, a multiple of 64) of a PCA tree
+    /// nearest to the projected query (box plus ¼ centroid squared distance), about `checks`
+    /// points in all, scanned exactly in 128-d with a VNNI integer kernel, queries batched per
+    /// leaf. `candidates` is not used. The default: about 3× faster than `BucketTree` at equal
+    /// recall on SIFT.
     #[default]
     LeafScan,
 }
@@ -31,7 +33,7 @@ pub enum Algorithm {
 /// Parameters of [`KdTreeMatcher`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KdTreeParams {
-    /// Projected (PCA) dimensions; one of [`SUPPORTED_DIMS`](crate::SUPPORTED_DIMS). Default 16.
+    /// Projected (PCA) dimensions; one of [`SUPPORTED_DIMS`](crate::SUPPORTED_DIMS). Default 12.
     pub dims: usize,
     /// Nearest neighbours in the projected space re-ranked exactly in 128-d (≥ 2). When
     /// `candidates ≥` the train size the search is exhaustive and exact. Default 48 (not used by
@@ -39,8 +41,8 @@ pub struct KdTreeParams {
     pub candidates: usize,
     /// Budget of train points whose projected distance is computed per query (≥ 1; checked
     /// between leaves, so up to one leaf more is scanned; the analogue of FLANN's `checks`). For
-    /// `LeafScan` the points are scanned exactly in 128-d; `checks ≥` the train size is exact.
-    /// Default 4096.
+    /// `LeafScan`: each query scans `⌈checks · leaves / n⌉` leaves (≈ `checks` points at the
+    /// mean leaf size) exactly in 128-d; `checks ≥` the train size is exact. Default 3072.
     pub checks: usize,
     /// Largest leaf (1…65 536 points; `LeafScan` rounds it up to a multiple of 64). Default 128.
     pub leaf_size: usize,
@@ -54,9 +56,9 @@ pub struct KdTreeParams {
 impl Default for KdTreeParams {
     fn default() -> Self {
         KdTreeParams {
-            dims: 16,
+            dims: 12,
             candidates: 48,
-            checks: 4096,
+            checks: 3072,
             leaf_size: 128,
             pca_sample: 1024,
             algorithm: Algorithm::LeafScan,
@@ -161,8 +163,9 @@ impl Tree {
     }
 }
 
-/// Approximate two-nearest-neighbour matcher for SIFT: PCA to `dims`, kiddo k-nearest
-/// (`candidates`) in the projected space, exact integer re-rank in 128-d.
+/// Approximate two-nearest-neighbour matcher for SIFT: a PCA tree partitions the train set into
+/// leaves; each query scans the leaves nearest to its projection exactly in 128-d (default
+/// [`Algorithm::LeafScan`]), or searches the projected space for candidates re-ranked exactly.
 ///
 /// See the crate docs for the method, the recall it reaches and how it was measured.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -200,6 +203,7 @@ impl KdTreeMatcher {
             return Ok(KdTrainIndex {
                 params: self.params,
                 train: train.to_vec(),
+                len: train.len(),
                 search: None,
             });
         }
@@ -220,7 +224,13 @@ impl KdTreeMatcher {
         };
         Ok(KdTrainIndex {
             params: self.params,
-            train: train.to_vec(),
+            // The leaf scan keeps its own packed copy: no second copy of the train set.
+            train: if matches!(search, Search::Scan(_)) {
+                Vec::new()
+            } else {
+                train.to_vec()
+            },
+            len: train.len(),
             search: Some((pca, search)),
         })
     }
@@ -229,7 +239,9 @@ impl KdTreeMatcher {
 /// A built train set of [`KdTreeMatcher`]: query it many times, paying the build once.
 pub struct KdTrainIndex {
     params: KdTreeParams,
+    /// The train set (empty for `LeafScan`, which holds it packed).
     train: Vec<Sift>,
+    len: usize,
     /// `None` for tiny train sets (searched exhaustively).
     search: Option<(Pca, Search)>,
 }
@@ -299,7 +311,7 @@ impl std::fmt::Debug for KdTrainIndex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("KdTrainIndex")
             .field("params", &self.params)
-            .field("train_len", &self.train.len())
+            .field("train_len", &self.len)
             .finish()
     }
 }
@@ -307,12 +319,12 @@ impl std::fmt::Debug for KdTrainIndex {
 impl KdTrainIndex {
     /// Number of train descriptors.
     pub fn len(&self) -> usize {
-        self.train.len()
+        self.len
     }
 
     /// Whether the train set is empty.
     pub fn is_empty(&self) -> bool {
-        self.train.is_empty()
+        self.len == 0
     }
 
     /// The two nearest train descriptors (approximately; exactly when `candidates ≥ len()`) of

@@ -129,6 +129,11 @@ impl Pca {
         self.rows.len()
     }
 
+    /// The projection rows (`dims × 128`).
+    pub(crate) fn rows(&self) -> &[[f32; 128]] {
+        &self.rows
+    }
+
     /// The mean descriptor.
     pub fn mean(&self) -> &[f32; 128] {
         &self.mean
