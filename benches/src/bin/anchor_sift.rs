@@ -50,14 +50,16 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             times.push(t.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(f);
         }
-        let mut kp = std::io::BufWriter::new(std::fs::File::create(out.join(format!("{name}.kp")))?);
+        let mut kp =
+            std::io::BufWriter::new(std::fs::File::create(out.join(format!("{name}.kp")))?);
         for k in features.keypoints() {
             for v in [k.x, k.y, k.scale, k.orientation, k.response] {
                 kp.write_all(&v.to_le_bytes())?;
             }
         }
         kp.flush()?;
-        let mut desc = std::io::BufWriter::new(std::fs::File::create(out.join(format!("{name}.desc")))?);
+        let mut desc =
+            std::io::BufWriter::new(std::fs::File::create(out.join(format!("{name}.desc")))?);
         for d in features.descriptors() {
             desc.write_all(&d.0)?;
         }
