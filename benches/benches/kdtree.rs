@@ -194,6 +194,8 @@ fn main() {
                     candidates: num(2, d.candidates),
                     checks: num(3, d.checks),
                     leaf_size: num(4, d.leaf_size),
+                    // An explicit budget is used as given (no growth with the train size).
+                    checks_fraction: 0.0,
                     ..d
                 },
             ));
@@ -206,6 +208,7 @@ fn main() {
                     KdTreeParams {
                         dims,
                         checks,
+                        checks_fraction: 0.0,
                         ..KdTreeParams::default()
                     },
                 ));

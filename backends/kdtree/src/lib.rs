@@ -48,8 +48,9 @@
 //! OpenCV SIFT descriptors, 20 000 train (boat img1+img3, graf1+graf3), 2 000 queries of boat
 //! img2 (not in train): recall@both ≈ 0.96, recall@1 ≈ 0.98, no false accepts of 680 exact
 //! accepts, build + query ≈ 13–15 ms on one thread, about half of the exact VNNI brute force
-//! (≈ 26 ms). With ~49 000 train and the same fixed `checks`, recall@both drops to ≈ 0.91
-//! (raise `checks` with the train size). Synthetic isotropic Gaussian clusters are the worst
+//! (≈ 26 ms). With ~49 000 train a fixed budget of 3072 gives recall@both ≈ 0.91; the default
+//! `checks_fraction` (0.125) grows the budget to ≈ 6170 there: recall@both 0.969, recall@1
+//! 0.986, 0.15 % false accepts, 32 ms = 0.49× the brute force (66 ms). Synthetic isotropic Gaussian clusters are the worst
 //! case for the projection; queries with a true match find both neighbours nearly always
 //! (tested, ≥ 0.97).
 //!

@@ -44,6 +44,11 @@ pub struct KdTreeParams {
     /// `LeafScan`: each query scans `⌈checks · leaves / n⌉` leaves (≈ `checks` points at the
     /// mean leaf size) exactly in 128-d; `checks ≥` the train size is exact. Default 3072.
     pub checks: usize,
+    /// `LeafScan` only: the budget grows with the train size, to at least this fraction of it
+    /// (effective budget `max(checks, ⌈checks_fraction · n⌉)`), so recall holds on larger train
+    /// sets. Default 0.125: 3072 up to ~25 000 train descriptors; at 49 359 real SIFT train
+    /// descriptors ≈ 6170, where 6144 measured recall@both 0.969 (3072: 0.907). `0` disables it.
+    pub checks_fraction: f64,
     /// Largest leaf (1…65 536 points; `LeafScan` rounds it up to a multiple of 64). Default 128.
     pub leaf_size: usize,
     /// Largest number of train descriptors the PCA is fitted on (an evenly strided subset; 2…
@@ -59,6 +64,7 @@ impl Default for KdTreeParams {
             dims: 12,
             candidates: 48,
             checks: 3072,
+            checks_fraction: 0.125,
             leaf_size: 128,
             pca_sample: 1024,
             algorithm: Algorithm::LeafScan,
@@ -84,6 +90,12 @@ impl KdTreeParams {
         }
         if self.checks == 0 {
             return Err(Error::invalid("checks must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&self.checks_fraction) {
+            return Err(Error::invalid(format!(
+                "checks_fraction must be in [0, 1], got {}",
+                self.checks_fraction
+            )));
         }
         if !(1..=65_536).contains(&self.leaf_size) {
             return Err(Error::invalid(format!(
@@ -327,6 +339,12 @@ impl KdTrainIndex {
         self.len == 0
     }
 
+    /// The `LeafScan` budget for this train set: `max(checks, ⌈checks_fraction · len⌉)`.
+    pub fn effective_checks(&self) -> usize {
+        let grown = (self.params.checks_fraction * self.len as f64).ceil() as usize;
+        self.params.checks.max(grown)
+    }
+
     /// The two nearest train descriptors (approximately; exactly when `candidates ≥ len()`) of
     /// every query descriptor, in query order. Distances are exact squared Euclidean distances;
     /// ties are broken by lower train index among the candidates. Runs in parallel over queries
@@ -337,7 +355,7 @@ impl KdTrainIndex {
                 .par_chunks(SCAN_BLOCK)
                 .map(|qs| {
                     let mut top = Vec::with_capacity(qs.len());
-                    s.knn2_block(pca, qs, self.params.checks, &mut top)?;
+                    s.knn2_block(pca, qs, self.effective_checks(), &mut top)?;
                     Ok(top.into_iter().map(Top2::to_neighbors).collect())
                 })
                 .collect();
@@ -534,6 +552,14 @@ pub(crate) mod tests {
             KdTreeParams { dims: 7, ..d },
             KdTreeParams { candidates: 1, ..d },
             KdTreeParams { checks: 0, ..d },
+            KdTreeParams {
+                checks_fraction: 1.5,
+                ..d
+            },
+            KdTreeParams {
+                checks_fraction: f64::NAN,
+                ..d
+            },
             KdTreeParams { leaf_size: 0, ..d },
             KdTreeParams { pca_sample: 1, ..d },
             KdTreeParams {
