@@ -1,1 +1,399 @@
-//! (being written)
+//! Similarity measures between two images (the edge weights of the appearance graph).
+//!
+//! Four measures of the seed papers, each a [`Similarity`]: `S ≥ 0`, finite, and an edge exists when
+//! `S > 0`.
+//!
+//! | name | measure | paper |
+//! |---|---|---|
+//! | `"binary"` | 1 if more than 8 inliers lie within 2.5 σ_global, else 0 | pruning / hierarchical map |
+//! | `"inlier-ratio"` | `r = inliers / min(features_a, features_b)` when `r > 0.05` | navigation |
+//! | `"inlier-count"` | number of inliers when at least `min_inliers` | image collections |
+//! | `"appearance"` | number of ratio-test matches when at least `min_matches` | hierarchical map, step 1 |
+//!
+//! **Outcomes.** The geometric measures (`binary`, `inlier-ratio`, `inlier-count`) count inliers
+//! only when the verification ended [`Outcome::Verified`], [`Outcome::Planar`] or
+//! [`Outcome::PureRotation`]: a planar scene or a pure rotation still means that the two images
+//! see the same place (a panorama, a wall), which is what an appearance-graph edge records; only the
+//! pose is undetermined. [`Outcome::TooFewInliers`], [`Outcome::Degenerate`], a missing model and a
+//! missing verification give 0.
+//!
+//! ```
+//! use topomap_graph::similarity::similarity_by_name;
+//! use topomap_traits::PairEvidence;
+//! let s = similarity_by_name("appearance").unwrap();
+//! let e = PairEvidence { features_a: 500, features_b: 400, tentative: 30, verification: None,
+//!                        sigma_global: None };
+//! assert_eq!(s.similarity(&e).unwrap(), 30.0);
+//! ```
+
+use topomap_robust::sigma::is_edge_under_global_cut;
+use topomap_traits::{Error, ErrorKind, Outcome, PairEvidence, Result, Similarity, Verification};
+
+/// Registry names of the measures, in the order of [`similarity_by_name`].
+pub const SIMILARITY_NAMES: [&str; 4] = ["binary", "inlier-ratio", "inlier-count", "appearance"];
+
+/// The measure called `name` (see [`SIMILARITY_NAMES`]) with its default parameters.
+///
+/// Errors: [`ErrorKind::NotFound`] for an unknown name.
+pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
+    match name {
+        "binary" => Ok(Box::new(Binary)),
+        "inlier-ratio" => Ok(Box::new(InlierRatio::default())),
+        "inlier-count" => Ok(Box::new(InlierCount::default())),
+        "appearance" => Ok(Box::new(Appearance::default())),
+        _ => Err(Error::new(
+            ErrorKind::NotFound,
+            format!("unknown similarity {name:?}; known: {SIMILARITY_NAMES:?}"),
+        )),
+    }
+}
+
+/// The verification of `e` if it counts as geometric evidence (see the module docs on outcomes).
+fn usable<'a>(e: &PairEvidence<'a>) -> Option<&'a Verification> {
+    let v = e.verification?;
+    v.model.as_ref()?;
+    match v.outcome {
+        Outcome::Verified | Outcome::Planar | Outcome::PureRotation => Some(v),
+        Outcome::TooFewInliers | Outcome::Degenerate => None,
+    }
+}
+
+/// Binary similarity of Booij et al. (pruning) and Zivkovic et al. (hierarchical map): `S = 1` when
+/// more than 8 inliers have a residual within 2.5 σ_global
+/// ([`topomap_robust::sigma::is_edge_under_global_cut`]), else 0.
+///
+/// Needs [`PairEvidence::sigma_global`]; errors with [`ErrorKind::InvalidParameter`] when it is
+/// missing, negative or not finite (checked even without a verification, so a misconfigured pipeline
+/// fails on the first pair).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Binary;
+
+impl Similarity for Binary {
+    fn name(&self) -> &str {
+        "binary"
+    }
+    fn needs_sigma_global(&self) -> bool {
+        true
+    }
+    fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
+        let sigma = e
+            .sigma_global
+            .ok_or_else(|| Error::invalid("binary similarity needs sigma_global"))?;
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(Error::invalid(format!(
+                "sigma_global must be finite and non-negative, got {sigma}"
+            )));
+        }
+        Ok(match usable(e) {
+            Some(v) if is_edge_under_global_cut(v, sigma) => 1.0,
+            _ => 0.0,
+        })
+    }
+}
+
+/// Inlier ratio of the navigation paper: `r = inliers / min(features_a, features_b)`, `S = r` when
+/// `r > threshold`, else 0. Zero features give 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InlierRatio {
+    /// Minimum ratio (exclusive); the paper uses 0.05. Must be finite and non-negative.
+    pub threshold: f64,
+}
+
+impl Default for InlierRatio {
+    /// `threshold = 0.05`, the navigation paper's value.
+    fn default() -> Self {
+        InlierRatio { threshold: 0.05 }
+    }
+}
+
+impl Similarity for InlierRatio {
+    fn name(&self) -> &str {
+        "inlier-ratio"
+    }
+    /// Errors: a negative or non-finite threshold ([`ErrorKind::InvalidParameter`]).
+    fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
+        if !(self.threshold.is_finite() && self.threshold >= 0.0) {
+            return Err(Error::invalid(format!(
+                "inlier-ratio threshold must be finite and non-negative, got {}",
+                self.threshold
+            )));
+        }
+        let Some(v) = usable(e) else { return Ok(0.0) };
+        let denom = e.features_a.min(e.features_b);
+        if denom == 0 {
+            return Ok(0.0);
+        }
+        let r = v.n_inliers() as f64 / denom as f64;
+        Ok(if r > self.threshold { r } else { 0.0 })
+    }
+}
+
+/// Inlier count of the image-collections paper: `S = inliers` when `inliers ≥ min_inliers`, else 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InlierCount {
+    /// Fewest inliers for an edge. Default 20: Snavely et al.'s Photo Tourism pipeline, which the
+    /// image-collections work builds on, drops a pair whose fundamental-matrix inliers number fewer
+    /// than twenty; below that an F fit on outlier-heavy matches is often accidental.
+    pub min_inliers: usize,
+}
+
+impl Default for InlierCount {
+    /// `min_inliers = 20` (see the field).
+    fn default() -> Self {
+        InlierCount { min_inliers: 20 }
+    }
+}
+
+impl Similarity for InlierCount {
+    fn name(&self) -> &str {
+        "inlier-count"
+    }
+    fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
+        let n = usable(e).map_or(0, Verification::n_inliers);
+        Ok(if n > 0 && n >= self.min_inliers {
+            n as f64
+        } else {
+            0.0
+        })
+    }
+}
+
+/// Appearance-only similarity (hierarchical-map paper, step 1): `S = tentative` ratio-test matches
+/// when `tentative ≥ min_matches`, else 0; the verification is ignored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Appearance {
+    /// Fewest tentative matches for an edge. Default 9, mirroring the papers' "more than 8 matches"
+    /// edge rule, applied before geometry.
+    pub min_matches: usize,
+}
+
+impl Default for Appearance {
+    /// `min_matches = 9` (see the field).
+    fn default() -> Self {
+        Appearance { min_matches: 9 }
+    }
+}
+
+impl Similarity for Appearance {
+    fn name(&self) -> &str {
+        "appearance"
+    }
+    fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
+        let n = e.tentative;
+        Ok(if n > 0 && n >= self.min_matches {
+            n as f64
+        } else {
+            0.0
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra_free::model;
+
+    mod nalgebra_free {
+        use topomap_traits::{ModelKind, TwoViewModel};
+        /// A placeholder model (the measures only look at its presence).
+        pub fn model() -> TwoViewModel {
+            TwoViewModel {
+                kind: ModelKind::Fundamental,
+                matrix: Default::default(),
+                pose: None,
+            }
+        }
+    }
+
+    /// `n` correspondences, the first `k` inliers with residual `r_in`, the rest outliers.
+    fn verification(n: usize, k: usize, r_in: f64, outcome: Outcome) -> Verification {
+        Verification {
+            model: Some(model()),
+            inliers: (0..n).map(|i| i < k).collect(),
+            residuals: (0..n).map(|i| if i < k { r_in } else { 50.0 }).collect(),
+            score: k as f64,
+            iterations: 10,
+            outcome,
+        }
+    }
+
+    fn evidence(v: Option<&Verification>, sigma: Option<f64>) -> PairEvidence<'_> {
+        PairEvidence {
+            features_a: 200,
+            features_b: 300,
+            tentative: v.map_or(0, |v| v.inliers.len()),
+            verification: v,
+            sigma_global: sigma,
+        }
+    }
+
+    fn all() -> Vec<Box<dyn Similarity>> {
+        SIMILARITY_NAMES
+            .iter()
+            .map(|n| similarity_by_name(n).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn registry_names_round_trip_and_unknown_is_not_found() {
+        for (s, n) in all().iter().zip(SIMILARITY_NAMES) {
+            assert_eq!(s.name(), n);
+        }
+        let e = similarity_by_name("nope").unwrap_err();
+        assert_eq!(topomap_traits::HasErrorKind::kind(&e), ErrorKind::NotFound);
+        assert!(similarity_by_name("binary").unwrap().needs_sigma_global());
+        assert!(
+            !similarity_by_name("inlier-ratio")
+                .unwrap()
+                .needs_sigma_global()
+        );
+    }
+
+    #[test]
+    fn binary_needs_more_than_eight_survivors() {
+        let b = Binary;
+        let v8 = verification(40, 8, 0.5, Outcome::Verified);
+        let v9 = verification(40, 9, 0.5, Outcome::Verified);
+        assert_eq!(b.similarity(&evidence(Some(&v8), Some(1.0))).unwrap(), 0.0);
+        assert_eq!(b.similarity(&evidence(Some(&v9), Some(1.0))).unwrap(), 1.0);
+        // Inliers beyond 2.5 σ do not count.
+        let far = verification(40, 20, 3.0, Outcome::Verified);
+        assert_eq!(b.similarity(&evidence(Some(&far), Some(1.0))).unwrap(), 0.0);
+        assert_eq!(b.similarity(&evidence(Some(&far), Some(2.0))).unwrap(), 1.0);
+    }
+
+    #[test]
+    fn binary_without_sigma_is_invalid_parameter() {
+        let v = verification(40, 20, 0.5, Outcome::Verified);
+        for s in [None, Some(f64::NAN), Some(-1.0), Some(f64::INFINITY)] {
+            let e = Binary.similarity(&evidence(Some(&v), s)).unwrap_err();
+            assert_eq!(
+                topomap_traits::HasErrorKind::kind(&e),
+                ErrorKind::InvalidParameter
+            );
+        }
+    }
+
+    #[test]
+    fn geometric_measures_are_zero_without_verification() {
+        for s in all().iter().filter(|s| s.name() != "appearance") {
+            let mut e = evidence(None, Some(1.0));
+            e.tentative = 100;
+            assert_eq!(s.similarity(&e).unwrap(), 0.0, "{}", s.name());
+        }
+    }
+
+    #[test]
+    fn geometric_measures_are_zero_unless_verified_planar_or_rotation() {
+        for s in all().iter().filter(|s| s.name() != "appearance") {
+            for (o, edge) in [
+                (Outcome::Verified, true),
+                (Outcome::Planar, true),
+                (Outcome::PureRotation, true),
+                (Outcome::TooFewInliers, false),
+                (Outcome::Degenerate, false),
+            ] {
+                let v = verification(100, 60, 0.5, o);
+                let got = s.similarity(&evidence(Some(&v), Some(1.0))).unwrap();
+                assert_eq!(got > 0.0, edge, "{} {o:?}", s.name());
+            }
+            // A verification without a model is no evidence either.
+            let mut v = verification(100, 60, 0.5, Outcome::Verified);
+            v.model = None;
+            assert_eq!(s.similarity(&evidence(Some(&v), Some(1.0))).unwrap(), 0.0);
+        }
+    }
+
+    #[test]
+    fn inlier_ratio_uses_smaller_feature_count_and_threshold() {
+        let m = InlierRatio::default();
+        let v = verification(100, 20, 0.5, Outcome::Verified);
+        // 20 / min(200, 300) = 0.1.
+        assert!((m.similarity(&evidence(Some(&v), None)).unwrap() - 0.1).abs() < 1e-15);
+        // 10 / 200 = 0.05 is not above the threshold.
+        let v = verification(100, 10, 0.5, Outcome::Verified);
+        assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+        let v = verification(100, 11, 0.5, Outcome::Verified);
+        assert!(m.similarity(&evidence(Some(&v), None)).unwrap() > 0.05);
+    }
+
+    #[test]
+    fn inlier_ratio_zero_features_is_zero_and_bad_threshold_is_error() {
+        let v = verification(100, 50, 0.5, Outcome::Verified);
+        let mut e = evidence(Some(&v), None);
+        e.features_a = 0;
+        assert_eq!(InlierRatio::default().similarity(&e).unwrap(), 0.0);
+        for t in [f64::NAN, -0.1, f64::INFINITY] {
+            let m = InlierRatio { threshold: t };
+            assert!(m.similarity(&evidence(Some(&v), None)).is_err());
+        }
+    }
+
+    #[test]
+    fn inlier_count_needs_min_inliers() {
+        let m = InlierCount::default();
+        let v = verification(100, 19, 0.5, Outcome::Verified);
+        assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+        let v = verification(100, 20, 0.5, Outcome::Verified);
+        assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 20.0);
+        // min_inliers = 0 still gives no edge for zero inliers.
+        let v = verification(100, 0, 0.5, Outcome::Verified);
+        let m0 = InlierCount { min_inliers: 0 };
+        assert_eq!(m0.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+    }
+
+    #[test]
+    fn appearance_counts_tentative_matches_without_geometry() {
+        let m = Appearance::default();
+        let mut e = evidence(None, None);
+        e.tentative = 8;
+        assert_eq!(m.similarity(&e).unwrap(), 0.0);
+        e.tentative = 9;
+        assert_eq!(m.similarity(&e).unwrap(), 9.0);
+        let v = Verification::degenerate(9, 1);
+        e.verification = Some(&v);
+        assert_eq!(m.similarity(&e).unwrap(), 9.0);
+    }
+
+    #[test]
+    fn all_measures_finite_non_negative_and_monotone_in_inliers() {
+        for s in all() {
+            for o in [Outcome::Verified, Outcome::Planar, Outcome::TooFewInliers] {
+                let mut prev = 0.0;
+                for k in 0..=150 {
+                    let v = verification(150, k, 0.5, o);
+                    let got = s.similarity(&evidence(Some(&v), Some(1.0))).unwrap();
+                    assert!(got.is_finite() && got >= 0.0, "{} {k}", s.name());
+                    assert!(
+                        got >= prev,
+                        "{} not monotone at {k}: {got} < {prev}",
+                        s.name()
+                    );
+                    prev = got;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn all_measures_symmetric_in_feature_counts() {
+        let v = verification(100, 40, 0.5, Outcome::Verified);
+        for s in all() {
+            let e = evidence(Some(&v), Some(1.0));
+            let mut f = e;
+            std::mem::swap(&mut f.features_a, &mut f.features_b);
+            assert_eq!(s.similarity(&e).unwrap(), s.similarity(&f).unwrap());
+        }
+    }
+
+    #[test]
+    fn non_finite_residuals_do_not_panic() {
+        let mut v = verification(50, 30, 0.5, Outcome::Verified);
+        v.residuals[0] = f64::NAN;
+        v.residuals[1] = f64::INFINITY;
+        for s in all() {
+            let got = s.similarity(&evidence(Some(&v), Some(1.0))).unwrap();
+            assert!(got.is_finite() && got >= 0.0);
+        }
+    }
+}
