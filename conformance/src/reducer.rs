@@ -101,10 +101,12 @@ pub fn valid_and_bounded(
     Ok(())
 }
 
-/// The empty graph gives the empty set; a single node gives itself; a larger random geometric graph
-/// (2000 nodes, mean degree ≈ 24) gives a valid set smaller than the graph.
+/// The empty graph gives the empty set; a single node gives itself; unless `bound` is
+/// [`SizeBound::Exact`] (exact reducers are for small graphs), a larger random geometric graph
+/// (2000 nodes, mean degree ≈ 24) gives a valid set smaller than half the graph.
 pub fn empty_single_and_large(
     r: &dyn for<'a> GraphReducer<&'a TestGraph>,
+    bound: SizeBound,
 ) -> Result<(), TestCaseError> {
     if !reduce(r, &TestGraph::default())?.is_empty() {
         return Err(TestCaseError::fail(format!(
@@ -119,6 +121,9 @@ pub fn empty_single_and_large(
             "{}: a single node is not kept",
             r.name()
         )));
+    }
+    if bound == SizeBound::Exact {
+        return Ok(());
     }
     let g = geometric(2000, (24.0 / (std::f64::consts::PI * 2000.0)).sqrt(), 17);
     let kept = reduce(r, &g)?;
@@ -150,7 +155,7 @@ macro_rules! reducer_conformance {
             #[test]
             fn empty_single_and_large()
             -> ::core::result::Result<(), $crate::proptest::test_runner::TestCaseError> {
-                $crate::reducer::empty_single_and_large(&$reducer)
+                $crate::reducer::empty_single_and_large(&$reducer, $bound)
             }
 
             $crate::proptest::proptest! {
@@ -252,7 +257,7 @@ mod tests {
     #[test]
     fn keeping_everything_is_valid_but_rejected_on_the_large_graph() {
         assert!((0..200u64).all(|s| valid_and_bounded(&All, SizeBound::None, s, 12).is_ok()));
-        assert!(empty_single_and_large(&All).is_err());
+        assert!(empty_single_and_large(&All, SizeBound::None).is_err());
     }
 
     #[test]

@@ -12,3 +12,28 @@ fn unit(_: f64) -> f64 {
 
 topomap_conformance::planner_conformance!(dijkstra, Dijkstra::new(), inverse);
 topomap_conformance::planner_conformance!(bfs, Bfs, unit);
+
+use topomap_conformance::reducer::SizeBound;
+use topomap_graph::cds::{ExactCds, GreedyCds, GuhaKhullerPairs};
+
+topomap_conformance::reducer_conformance!(greedy, GreedyCds::default(), SizeBound::None);
+topomap_conformance::reducer_conformance!(
+    greedy_with_removal,
+    GreedyCds {
+        redundancy_removal: true
+    },
+    SizeBound::None
+);
+topomap_conformance::reducer_conformance!(
+    gk_pairs,
+    GuhaKhullerPairs::default(),
+    SizeBound::TwiceHarmonicPlus2
+);
+topomap_conformance::reducer_conformance!(
+    gk_pairs_with_removal,
+    GuhaKhullerPairs {
+        redundancy_removal: true
+    },
+    SizeBound::TwiceHarmonicPlus2
+);
+topomap_conformance::reducer_conformance!(exact, ExactCds::default(), SizeBound::Exact);
