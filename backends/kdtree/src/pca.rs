@@ -52,36 +52,7 @@ impl Pca {
     /// assert!(pca.explained_variance() > 0.99);
     /// ```
     pub fn fit(sample: &[Sift], dims: usize) -> Result<Pca> {
-        if !SUPPORTED_DIMS.contains(&dims) {
-            return Err(Error::invalid(format!(
-                "PCA dims must be one of {SUPPORTED_DIMS:?}, got {dims}"
-            )));
-        }
-        if sample.len() < 2 {
-            return Err(Error::too_few(format!(
-                "PCA needs at least 2 descriptors, got {}",
-                sample.len()
-            )));
-        }
-        let n = sample.len().min(Self::MAX_SAMPLE);
-        let pick = |i: usize| &sample[(i * sample.len()) / n];
-        // Mean, exact in integers.
-        let mut sum = [0u64; 128];
-        for i in 0..n {
-            for (s, &v) in sum.iter_mut().zip(pick(i).0.iter()) {
-                *s += v as u64;
-            }
-        }
-        let mut mean = [0f32; 128];
-        for (m, s) in mean.iter_mut().zip(sum.iter()) {
-            *m = (*s as f64 / n as f64) as f32;
-        }
-        // Centered data matrix 128 × n and Xc·Xcᵀ with a GEMM.
-        let x = DMatrix::<f32>::from_fn(128, n, |r, c| pick(c).0[r] as f32 - mean[r]);
-        let gram = &x * x.transpose();
-        let cov = DMatrix::<f64>::from_fn(128, 128, |r, c| {
-            0.5 * (gram[(r, c)] as f64 + gram[(c, r)] as f64) / n as f64
-        });
+        let (mean, cov) = Self::mean_and_covariance(sample, dims)?;
         let eig = SymmetricEigen::new(cov);
         if eig.eigenvalues.iter().any(|v| !v.is_finite())
             || eig.eigenvectors.iter().any(|v| !v.is_finite())
@@ -199,13 +170,11 @@ impl Pca {
 }
 
 impl Pca {
-    /// Like [`Pca::fit`], but finds only the leading `dims` components, by subspace iteration
-    /// (Golub & Van Loan, §8.2.4: `Q ← qr(Σ·Q)`, `ITER` steps from the coordinate axes of the
-    /// largest variances, `dims + 8` columns) and a Rayleigh–Ritz step, instead of the full
-    /// 128×128 eigen-decomposition: about 4× faster, with components that approximate the
-    /// leading eigenvectors (orthonormal to rounding). Deterministic. Errors: as [`Pca::fit`].
-    pub fn fit_leading(sample: &[Sift], dims: usize) -> Result<Pca> {
-        const ITER: usize = 6;
+    /// The checks shared by [`Pca::fit`] and [`Pca::fit_leading`] (`dims` supported, at least 2
+    /// descriptors), then the mean (exact in integers) and the 128×128 covariance of an evenly
+    /// strided subset of at most [`Pca::MAX_SAMPLE`] descriptors (centred data matrix times its
+    /// transpose as one GEMM, symmetrized).
+    fn mean_and_covariance(sample: &[Sift], dims: usize) -> Result<([f32; 128], DMatrix<f64>)> {
         if !SUPPORTED_DIMS.contains(&dims) {
             return Err(Error::invalid(format!(
                 "PCA dims must be one of {SUPPORTED_DIMS:?}, got {dims}"
@@ -234,6 +203,19 @@ impl Pca {
         let cov = DMatrix::<f64>::from_fn(128, 128, |r, c| {
             0.5 * (gram[(r, c)] as f64 + gram[(c, r)] as f64) / n as f64
         });
+        Ok((mean, cov))
+    }
+}
+
+impl Pca {
+    /// Like [`Pca::fit`], but finds only the leading `dims` components, by subspace iteration
+    /// (Golub & Van Loan, §8.2.4: `Q ← qr(Σ·Q)`, `ITER` steps from the coordinate axes of the
+    /// largest variances, `dims + 8` columns) and a Rayleigh–Ritz step, instead of the full
+    /// 128×128 eigen-decomposition: about 4× faster, with components that approximate the
+    /// leading eigenvectors (orthonormal to rounding). Deterministic. Errors: as [`Pca::fit`].
+    pub fn fit_leading(sample: &[Sift], dims: usize) -> Result<Pca> {
+        const ITER: usize = 6;
+        let (mean, cov) = Self::mean_and_covariance(sample, dims)?;
         let total_variance: f64 = (0..128).map(|i| cov[(i, i)].max(0.0)).sum();
         let p = (dims + 8).min(128);
         let mut axes: Vec<usize> = (0..128).collect();
