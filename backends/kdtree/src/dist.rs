@@ -35,17 +35,8 @@ pub fn dist_sq_u8_scalar(a: &[u8; 128], b: &[u8; 128]) -> u32 {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 fn has_avx2() -> bool {
-    use std::sync::atomic::{AtomicU8, Ordering};
-    static STATE: AtomicU8 = AtomicU8::new(0);
-    match STATE.load(Ordering::Relaxed) {
-        1 => false,
-        2 => true,
-        _ => {
-            let yes = std::is_x86_feature_detected!("avx2");
-            STATE.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
-            yes
-        }
-    }
+    // std caches the detection itself.
+    std::is_x86_feature_detected!("avx2")
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -207,21 +198,12 @@ pub(crate) fn build_bucket<const D: usize>(
     crate::forest::BucketTree::build(pca, train, leaf)
 }
 
-/// Whether the CPU has AVX-512F (cached run-time detection).
+/// Whether the CPU has AVX-512F (run-time detection, cached by std).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 fn has_avx512f() -> bool {
-    use std::sync::atomic::{AtomicU8, Ordering};
-    static STATE: AtomicU8 = AtomicU8::new(0);
-    match STATE.load(Ordering::Relaxed) {
-        1 => false,
-        2 => true,
-        _ => {
-            let yes = std::is_x86_feature_detected!("avx512f");
-            STATE.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
-            yes
-        }
-    }
+    // std caches the detection itself.
+    std::is_x86_feature_detected!("avx512f")
 }
 
 #[cfg(target_arch = "x86_64")]
