@@ -428,32 +428,8 @@ pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use topomap_conformance::descriptors::{knn2_oracle as oracle, uniform as random_uniform};
     use topomap_traits::HasErrorKind;
-
-    /// Exact scalar oracle: the two nearest (distance, index), ties by lower index.
-    pub(crate) fn oracle(q: &[Sift], t: &[Sift]) -> Vec<Neighbors2> {
-        q.iter()
-            .map(|q| {
-                let mut all: Vec<(u32, u32)> = t
-                    .iter()
-                    .enumerate()
-                    .map(|(i, t)| {
-                        let mut s = 0u32;
-                        for k in 0..128 {
-                            let d = q.0[k] as i32 - t.0[k] as i32;
-                            s += (d * d) as u32;
-                        }
-                        (s, i as u32)
-                    })
-                    .collect();
-                all.sort();
-                Neighbors2 {
-                    first: all.first().map(|&(d, i)| (i, d as f32)),
-                    second: all.get(1).map(|&(d, i)| (i, d as f32)),
-                }
-            })
-            .collect()
-    }
 
     /// Structured synthetic descriptors: Gaussian clusters (σ = `sigma` per component) around
     /// random centres, clamped to bytes.
@@ -499,17 +475,6 @@ pub(crate) mod tests {
                         .round()
                         .clamp(0.0, 255.0) as u8;
                 }
-                Sift(d)
-            })
-            .collect()
-    }
-
-    fn random_uniform(n: usize, seed: u64) -> Vec<Sift> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..n)
-            .map(|_| {
-                let mut d = [0u8; 128];
-                rng.fill(&mut d[..]);
                 Sift(d)
             })
             .collect()

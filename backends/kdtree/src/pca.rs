@@ -66,30 +66,13 @@ impl Pca {
                 .then(a.cmp(&b))
         });
         let total_variance: f64 = eig.eigenvalues.iter().map(|v| v.max(0.0)).sum();
-        let mut rows = Vec::with_capacity(dims);
-        let mut eigenvalues = Vec::with_capacity(dims);
-        for &j in order.iter().take(dims) {
-            let col = eig.eigenvectors.column(j);
-            let mut big = 0usize;
-            for r in 0..128 {
-                if col[r].abs() > col[big].abs() {
-                    big = r;
-                }
-            }
-            let sign = if col[big] < 0.0 { -1.0 } else { 1.0 };
-            let mut row = [0f32; 128];
-            for (r, v) in row.iter_mut().enumerate() {
-                *v = (sign * col[r]) as f32;
-            }
-            rows.push(row);
-            eigenvalues.push(eig.eigenvalues[j].max(0.0));
-        }
-        Ok(Pca {
+        Ok(Self::from_components(
             mean,
-            rows,
-            eigenvalues,
             total_variance,
-        })
+            &eig.eigenvectors,
+            &eig.eigenvalues,
+            &order[..dims],
+        ))
     }
 
     /// Largest number of descriptors [`Pca::fit`] uses (a strided subset beyond that).
@@ -170,6 +153,42 @@ impl Pca {
 }
 
 impl Pca {
+    /// The model from 128-d component vectors (`columns`, one per column) and their variances:
+    /// rows in the given `order`, each signed so that its largest-magnitude entry is positive
+    /// (a deterministic choice of the eigenvector sign), variances clamped at 0.
+    fn from_components(
+        mean: [f32; 128],
+        total_variance: f64,
+        columns: &DMatrix<f64>,
+        variances: &nalgebra::DVector<f64>,
+        order: &[usize],
+    ) -> Pca {
+        let mut rows = Vec::with_capacity(order.len());
+        let mut eigenvalues = Vec::with_capacity(order.len());
+        for &j in order {
+            let col = columns.column(j);
+            let mut big = 0usize;
+            for r in 0..128 {
+                if col[r].abs() > col[big].abs() {
+                    big = r;
+                }
+            }
+            let sign = if col[big] < 0.0 { -1.0 } else { 1.0 };
+            let mut row = [0f32; 128];
+            for (r, v) in row.iter_mut().enumerate() {
+                *v = (sign * col[r]) as f32;
+            }
+            rows.push(row);
+            eigenvalues.push(variances[j].max(0.0));
+        }
+        Pca {
+            mean,
+            rows,
+            eigenvalues,
+            total_variance,
+        }
+    }
+
     /// The checks shared by [`Pca::fit`] and [`Pca::fit_leading`] (`dims` supported, at least 2
     /// descriptors), then the mean (exact in integers) and the 128×128 covariance of an evenly
     /// strided subset of at most [`Pca::MAX_SAMPLE`] descriptors (centred data matrix times its
@@ -241,30 +260,13 @@ impl Pca {
                 .total_cmp(&eig.eigenvalues[a])
                 .then(a.cmp(&b))
         });
-        let mut rows = Vec::with_capacity(dims);
-        let mut eigenvalues = Vec::with_capacity(dims);
-        for &j in order.iter().take(dims) {
-            let col = u.column(j);
-            let mut big = 0usize;
-            for r in 0..128 {
-                if col[r].abs() > col[big].abs() {
-                    big = r;
-                }
-            }
-            let sign = if col[big] < 0.0 { -1.0 } else { 1.0 };
-            let mut row = [0f32; 128];
-            for (r, v) in row.iter_mut().enumerate() {
-                *v = (sign * col[r]) as f32;
-            }
-            rows.push(row);
-            eigenvalues.push(eig.eigenvalues[j].max(0.0));
-        }
-        Ok(Pca {
+        Ok(Self::from_components(
             mean,
-            rows,
-            eigenvalues,
             total_variance,
-        })
+            &u,
+            &eig.eigenvalues,
+            &order[..dims],
+        ))
     }
 }
 
