@@ -8,6 +8,7 @@
 //! FeatureSet × FeatureSet ──Matcher──▶ [Match]          ImageIndex: FeatureSet ──▶ [Candidate]
 //! Correspondences ──Verifier (wraps a MinimalSolver)──▶ Verification { TwoViewModel, inliers, Outcome }
 //! PairEvidence ──Similarity──▶ S ≥ 0 ──▶ graph ──GraphReducer / Clusterer / Planner──▶ …
+//! current view (FeatureSet) ──Navigator──▶ NavStep { subgoal, heading, Motion }
 //! ```
 //!
 //! ## Conventions
@@ -27,13 +28,15 @@
 //! Two tiers of traits: kernels ([`MinimalSolver`], [`Descriptor`]) use associated types and consts
 //! and write into caller-owned buffers; pipeline traits ([`CameraModel`], [`FeatureExtractor`],
 //! [`Matcher`], [`ImageIndex`], [`Verifier`], [`Similarity`], [`GraphReducer`], [`Clusterer`],
-//! [`Planner`]) are object safe and `Send + Sync`.
+//! [`Planner`]) are object safe and `Send + Sync`; [`Navigator`] is object safe and `Send` (it holds the
+//! state of one robot's run).
 #![deny(missing_docs)]
 
 pub mod camera;
 pub mod error;
 pub mod features;
 pub mod graph;
+pub mod nav;
 pub mod two_view;
 
 pub use camera::CameraModel;
@@ -45,6 +48,7 @@ pub use features::{
 pub use graph::{
     ClusterCount, Clusterer, Clustering, GraphReducer, PairEvidence, Planner, Route, Similarity,
 };
+pub use nav::{Motion, NavStatus, NavStep, Navigator};
 pub use two_view::{
     BearingPairs, Correspondences, MinimalSolver, ModelKind, Outcome, PixelPairs, RelativePose,
     Space, TwoViewModel, Verification, Verifier,
@@ -69,6 +73,9 @@ mod tests {
         assert_send_sync::<Box<dyn ImageIndex>>();
         assert_send_sync::<Box<dyn FeatureExtractor>>();
         assert_send_sync::<Box<dyn Similarity>>();
+        assert_send_sync::<NavStep>();
+        fn assert_send<T: Send>() {}
+        assert_send::<Box<dyn Navigator>>();
     }
 
     #[test]

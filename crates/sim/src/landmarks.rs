@@ -1,0 +1,1 @@
+//! Landmark-level fast scenes (placeholder, being written).

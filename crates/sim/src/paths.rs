@@ -1,0 +1,1 @@
+//! Shortest collision-free paths through the doors (placeholder, being written).

@@ -1,0 +1,1 @@
+//! Ray-cast rendering of panoramas and pinhole views (placeholder, being written).

@@ -1,0 +1,1 @@
+//! The robot simulator (placeholder, being written).

@@ -1,0 +1,1 @@
+//! Procedural textures and poster pictures (placeholder, being written).
