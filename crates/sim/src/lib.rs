@@ -24,11 +24,13 @@
 //!   images with any thread count.
 #![deny(missing_docs)]
 
+pub mod drive;
 pub mod floorplan;
 pub mod landmarks;
 pub mod paths;
 pub mod pose;
 pub mod render;
 pub mod robot;
+pub mod survey;
 pub mod texture;
 pub mod world;
