@@ -30,7 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use topomap_traits::{CameraModel, Error, FeatureSet, Keypoint, Result, Sift};
 
 use crate::floorplan::{Axis, FloorPlan, PLAN_EPS, WallSegment};
-use crate::paths::clearance_to;
+use crate::paths::{FreeSpace, clearance_to};
 use crate::pose::Pose2;
 use crate::robot::standard_normal;
 
@@ -802,6 +802,95 @@ pub fn sample_poses(plan: &FloorPlan, n: usize, clearance: f64, seed: u64) -> Re
     Ok(out)
 }
 
+/// `n` poses along a robot tour of the building, `spacing` metres apart: random waypoints
+/// ([`sample_poses`] with `clearance`, seeded by `seed`) joined by the shortest collision-free
+/// paths of a disk of radius `clearance` ([`FreeSpace::shortest_path`]), walked at constant
+/// speed, heading along the path. Unlike independent samples, a tour passes through the doors,
+/// so consecutive poses always overlap in view — what a scale test of a mapping pipeline needs
+/// for a graph connected across rooms.
+///
+/// ```
+/// use topomap_sim::{floorplan::FloorPlan, landmarks::tour_poses};
+/// let poses = tour_poses(&FloorPlan::office(), 500, 0.1, 0.25, 1)?;
+/// assert_eq!(poses.len(), 500);
+/// assert!(poses.windows(2).all(|w| w[0].distance(&w[1]) <= 0.1 + 1e-9));
+/// # Ok::<(), topomap_traits::Error>(())
+/// ```
+///
+/// Errors: `spacing` not finite and positive; those of [`sample_poses`] and [`FreeSpace::new`]
+/// ([`InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)); a waypoint not reachable
+/// from the previous one (a door narrower than `2·clearance`) is skipped, and if none of 1000
+/// tries is reachable the call fails with [`Degenerate`](topomap_traits::ErrorKind::Degenerate).
+///
+/// Complexity: O(n) poses plus one shortest-path query per waypoint (about one per 5 m of tour).
+pub fn tour_poses(
+    plan: &FloorPlan,
+    n: usize,
+    spacing: f64,
+    clearance: f64,
+    seed: u64,
+) -> Result<Vec<Pose2>> {
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(Error::invalid(format!(
+            "spacing must be finite and positive, got {spacing}"
+        )));
+    }
+    // The waypoints keep `clearance` from the walls; the paths a little less, so the
+    // waypoints are strictly inside the free space of the path search.
+    let space = FreeSpace::new(plan, (0.9 * clearance).max(1e-3))?;
+    let mut out = Vec::with_capacity(n);
+    let mut wp_seed = mix(seed ^ 0x746F_7572);
+    let mut waypoints = sample_poses(plan, 64, clearance, wp_seed)?.into_iter();
+    let mut next_waypoint = move || -> Result<Pose2> {
+        loop {
+            if let Some(p) = waypoints.next() {
+                return Ok(p);
+            }
+            wp_seed = mix(wp_seed);
+            waypoints = sample_poses(plan, 64, clearance, wp_seed)?.into_iter();
+        }
+    };
+    let mut at = next_waypoint()?.position();
+    // Distance still to walk before the next pose is emitted.
+    let mut carry = 0.0;
+    let mut failures = 0;
+    while out.len() < n {
+        let goal = next_waypoint()?.position();
+        let Some(path) = space.shortest_path(at, goal)? else {
+            failures += 1;
+            if failures > 1000 {
+                return Err(Error::new(
+                    topomap_traits::ErrorKind::Degenerate,
+                    "tour_poses: no waypoint is reachable",
+                ));
+            }
+            continue;
+        };
+        failures = 0;
+        for w in path.points.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+            if len <= 0.0 {
+                continue;
+            }
+            let theta = (b[1] - a[1]).atan2(b[0] - a[0]);
+            let mut s = carry;
+            while s < len && out.len() < n {
+                let f = s / len;
+                out.push(Pose2::new(
+                    a[0] + f * (b[0] - a[0]),
+                    a[1] + f * (b[1] - a[1]),
+                    theta,
+                ));
+                s += spacing;
+            }
+            carry = s - len;
+        }
+        at = goal;
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -884,5 +973,44 @@ mod tests {
         assert_eq!(poses, sample_poses(&plan, 2000, 0.3, 4).unwrap());
         assert!(sample_poses(&plan, 1, 10.0, 4).is_err());
         assert!(sample_poses(&plan, 1, f64::NAN, 4).is_err());
+    }
+
+    #[test]
+    fn tour_poses_are_evenly_spaced_in_free_space_and_pass_every_door() {
+        let plan = FloorPlan::office();
+        let walls = plan.walls();
+        let poses = tour_poses(&plan, 3000, 0.1, 0.25, 8).unwrap();
+        assert_eq!(poses.len(), 3000);
+        let mut per_room = vec![0; plan.rooms.len()];
+        for p in &poses {
+            assert!(p.is_finite());
+            // The paths keep 0.9 × clearance from the walls (corner arcs slightly more).
+            assert!(clearance_to(&walls, p.position()) >= 0.9 * 0.25 - 1e-9);
+            per_room[plan.room_at(p.position()).unwrap()] += 1;
+        }
+        assert!(per_room.iter().all(|&c| c > 20), "{per_room:?}");
+        // Consecutive poses are at most `spacing` apart (less across a path vertex), and the
+        // tour moves on.
+        let mut total = 0.0;
+        for w in poses.windows(2) {
+            let d = w[0].distance(&w[1]);
+            assert!(d <= 0.1 + 1e-9, "step {d}");
+            total += d;
+        }
+        assert!(total > 0.9 * 0.1 * 2999.0, "tour length {total}");
+        // Every office is entered through its door: some pose lies within 0.3 m of each door.
+        for d in &plan.doors {
+            assert!(
+                poses
+                    .iter()
+                    .any(|p| (p.x - d.at[0]).hypot(p.y - d.at[1]) < 0.3),
+                "door at {:?} never passed",
+                d.at
+            );
+        }
+        assert_eq!(poses, tour_poses(&plan, 3000, 0.1, 0.25, 8).unwrap());
+        assert!(tour_poses(&plan, 10, 0.0, 0.25, 8).is_err());
+        assert!(tour_poses(&plan, 10, f64::NAN, 0.25, 8).is_err());
+        assert!(tour_poses(&plan, 10, 0.1, 10.0, 8).is_err());
     }
 }
