@@ -59,8 +59,8 @@ pub use map::{
     StopRule, comparison_seed,
 };
 pub use subgoal::{
-    DEFAULT_FILTER_DECAY, DEFAULT_FILTER_LENGTH, DEFAULT_STEP_DISTANCE, MAX_FAILED_HEADINGS,
-    SubgoalNavigator, SubgoalParams,
+    DEFAULT_FILTER_DECAY, DEFAULT_FILTER_LENGTH, DEFAULT_PLAN_MIN_SIMILARITY,
+    DEFAULT_STEP_DISTANCE, MAX_FAILED_HEADINGS, Selection, SubgoalNavigator, SubgoalParams,
 };
 pub use waypoint::{
     MAX_DIRECTION_CHANGE_DEG, MAX_LOST_STEPS, MAX_TURN_DEG, PASSED_STEPS, WaypointFollower,

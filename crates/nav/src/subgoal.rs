@@ -43,6 +43,36 @@ pub struct SubgoalParams {
     pub stop: StopRule,
     /// Command while lost (global localization failed); default [`Motion::STOP`].
     pub lost_motion: Motion,
+    /// How the subgoal is chosen among the matching candidates.
+    pub selection: Selection,
+    /// Map edges weaker than this are left out of the cost-to-go field, and views matching a
+    /// candidate more weakly do not make it a subgoal (≥ 0; default
+    /// [`DEFAULT_PLAN_MIN_SIMILARITY`]; 0 keeps every edge, the paper). Weak edges link far images:
+    /// `1/S` grows slower than the distance along a corridor, so the cheapest field follows long
+    /// weak jumps whose relative poses have little parallax and unreliable headings.
+    pub plan_min_similarity: f64,
+}
+
+/// Default of [`SubgoalParams::plan_min_similarity`]: twice the link threshold. In the simulated
+/// office, images 1 m apart score 0.3–0.5 and the links through doors up to 0.27, while the far
+/// corridor links that mislead the heading score 0.05–0.1.
+pub const DEFAULT_PLAN_MIN_SIMILARITY: f64 = 0.1;
+
+/// How [`SubgoalNavigator`] picks the subgoal among the candidates the view matches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Selection {
+    /// The navigation paper's rule: the lowest cost-to-go `D_j` (the default). In a dense map it
+    /// prefers weakly matching far nodes (a corridor seen end to end), whose relative poses have
+    /// little parallax and unreliable headings; [`SubgoalParams::plan_min_similarity`] keeps those
+    /// out.
+    #[default]
+    CostToGo,
+    /// The first hop of the cheapest path from the view itself: the lowest `1/S(view, j) + D_j`,
+    /// as if the view were a node of the map linked to its matches with the same `1/S` costs.
+    /// A far, weak match then costs what its weak link costs. Measured: no better than the
+    /// default once weak links are left out (office S2 → N2: 1.18 vs 1.29 × the shortest path;
+    /// in the crate's synthetic room it detours, up to 2.3 ×).
+    ViaView,
 }
 
 impl Default for SubgoalParams {
@@ -57,6 +87,8 @@ impl Default for SubgoalParams {
             max_failed_headings: MAX_FAILED_HEADINGS,
             stop: StopRule::default(),
             lost_motion: Motion::STOP,
+            selection: Selection::default(),
+            plan_min_similarity: DEFAULT_PLAN_MIN_SIMILARITY,
         }
     }
 }
@@ -94,6 +126,12 @@ impl SubgoalParams {
             return Err(Error::invalid(
                 "subgoal params: max_failed_headings must be >= 1",
             ));
+        }
+        if !(self.plan_min_similarity.is_finite() && self.plan_min_similarity >= 0.0) {
+            return Err(Error::invalid(format!(
+                "subgoal params: plan_min_similarity {} must be finite and ≥ 0",
+                self.plan_min_similarity
+            )));
         }
         if !self.lost_motion.is_valid() {
             return Err(Error::invalid(format!(
@@ -199,9 +237,12 @@ impl SubgoalNavigator {
                 map.len()
             )));
         }
+        let min_s = params.plan_min_similarity;
         let cost = dijkstra_cost_to_go(map.graph(), NodeIndex::new(goal), |e| {
             let s = *e.weight();
-            if s.is_finite() && s > 0.0 {
+            if s < min_s {
+                f64::INFINITY
+            } else if s.is_finite() && s > 0.0 {
                 1.0 / s
             } else {
                 f64::NAN
@@ -248,14 +289,25 @@ impl SubgoalNavigator {
         self.cost.get(node).copied().unwrap_or(f64::INFINITY)
     }
 
-    /// The subgoal among `comps`: matched, with a heading, finite lowest cost-to-go.
+    /// The subgoal among `comps`: matched, with a heading and a finite cost-to-go, lowest by
+    /// [`SubgoalParams::selection`].
     fn choose(&self, comps: &[Comparison]) -> Option<Comparison> {
+        let key = |c: &Comparison| match self.params.selection {
+            Selection::CostToGo => self.cost_of(c.node),
+            Selection::ViaView => self.cost_of(c.node) + 1.0 / c.similarity,
+        };
         comps
             .iter()
-            .filter(|c| c.matched && c.heading.is_some() && self.cost_of(c.node).is_finite())
+            .filter(|c| {
+                c.matched
+                    && c.heading.is_some()
+                    && c.similarity > 0.0
+                    && c.similarity >= self.params.plan_min_similarity
+                    && key(c).is_finite()
+            })
             .fold(None, |best: Option<Comparison>, c| {
                 let Some(b) = best else { return Some(*c) };
-                let (cb, cc) = (self.cost_of(b.node), self.cost_of(c.node));
+                let (cb, cc) = (key(&b), key(c));
                 let better = cc < cb
                     || (cc == cb
                         && (c.similarity > b.similarity

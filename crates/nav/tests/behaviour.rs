@@ -154,10 +154,15 @@ fn heading_filter_follows_the_robot_turning_in_place() {
 #[test]
 fn commanded_turn_is_used_without_odometry() {
     // Same as above without odometry: the navigator assumes its own (full) turn was executed, so
-    // a robot that executes exactly the commands keeps an unbiased filter.
+    // a robot that executes exactly the commands keeps an unbiased filter. The paper's selection
+    // keeps one subgoal over these steps, so the filtered heading can be compared with it.
     let fx = Fixture::new();
     let goal = Fixture::node(7, 3);
-    let mut nav = subgoal(&fx, goal);
+    let params = SubgoalParams {
+        selection: topomap_nav::Selection::CostToGo,
+        ..SubgoalParams::default()
+    };
+    let mut nav = SubgoalNavigator::new(fx.map.clone(), perception(), goal, params).unwrap();
     let mut pose = Pose::new(5.0, 1.5, -2.0);
     for k in 0..6 {
         let s = nav.step(&fx.world.view(&pose, 200 + k, 30), None).unwrap();

@@ -132,9 +132,9 @@ pub fn scene_around(
             && p[1].is_finite()
             && clearance_to(walls, p) >= need
             && pose.distance(&Pose2::new(p[0], p[1], 0.0)) >= need
-            && people.iter().all(|q| {
-                (q.position[0] - p[0]).hypot(q.position[1] - p[1]) >= need + q.radius
-            });
+            && people
+                .iter()
+                .all(|q| (q.position[0] - p[0]).hypot(q.position[1] - p[1]) >= need + q.radius);
         if fits {
             people.push(person);
         } else {
@@ -205,7 +205,10 @@ pub fn drive(
         let outcome = robot.execute(&motion).map_err(|e| {
             Error::new(
                 e.kind(),
-                format!("step {step}: the navigator's command {motion:?}: {}", e.message()),
+                format!(
+                    "step {step}: the navigator's command {motion:?}: {}",
+                    e.message()
+                ),
             )
         })?;
         odometry = Some(outcome.odometry);
@@ -267,7 +270,9 @@ mod tests {
                 self.pose.y += m.distance * a.sin();
             }
             self.views += 1;
-            let d = self.pose.distance(&Pose2::new(self.goal[0], self.goal[1], 0.0));
+            let d = self
+                .pose
+                .distance(&Pose2::new(self.goal[0], self.goal[1], 0.0));
             let heading = self.pose.bearing_to(self.goal);
             let arrived = d < 0.2;
             Ok(NavStep {
@@ -316,12 +321,23 @@ mod tests {
             },
             ..DriveParams::default()
         };
-        let report = drive(&world, &mut robot, &camera, &CountExtractor, &mut nav, &params).unwrap();
+        let report = drive(
+            &world,
+            &mut robot,
+            &camera,
+            &CountExtractor,
+            &mut nav,
+            &params,
+        )
+        .unwrap();
         assert!(report.arrived);
         assert_eq!(report.steps, nav.views);
         assert_eq!(report.trajectory.len(), report.steps);
         let end = report.end().unwrap();
-        assert!((end.x - 6.0).abs() < 0.2 && (end.y - 1.0).abs() < 1e-9, "{end:?}");
+        assert!(
+            (end.x - 6.0).abs() < 0.2 && (end.y - 1.0).abs() < 1e-9,
+            "{end:?}"
+        );
         assert!((report.path_length - (end.x - 2.0)).abs() < 1e-9);
         assert_eq!(report.collisions, 0);
         // At y = 1 facing east, both companions (0.7 m to either side) are 0.3 m from the corridor

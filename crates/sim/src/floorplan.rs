@@ -278,7 +278,9 @@ impl FloorPlan {
         }
         for (k, d) in self.doors.iter().enumerate() {
             if !(d.at[0].is_finite() && d.at[1].is_finite() && d.width.is_finite()) {
-                return Err(Error::non_finite(format!("door {k} has a non-finite value")));
+                return Err(Error::non_finite(format!(
+                    "door {k} has a non-finite value"
+                )));
             }
             if d.width <= PLAN_EPS {
                 return Err(Error::invalid(format!(
@@ -395,7 +397,8 @@ impl FloorPlan {
                 // Breakpoints along the line: room edge ends and door edges.
                 let mut cuts: Vec<f64> = Vec::new();
                 for r in &self.rooms {
-                    if (r.min[across] - c).abs() <= PLAN_EPS || (r.max[across] - c).abs() <= PLAN_EPS
+                    if (r.min[across] - c).abs() <= PLAN_EPS
+                        || (r.max[across] - c).abs() <= PLAN_EPS
                     {
                         cuts.push(r.min[along]);
                         cuts.push(r.max[along]);
@@ -423,9 +426,7 @@ impl FloorPlan {
                     let side = |upper: bool| {
                         self.rooms.iter().position(|r| {
                             let edge = if upper { r.min[across] } else { r.max[across] };
-                            (edge - c).abs() <= PLAN_EPS
-                                && r.min[along] < mid
-                                && r.max[along] > mid
+                            (edge - c).abs() <= PLAN_EPS && r.min[along] < mid && r.max[along] > mid
                         })
                     };
                     // Above the line (larger `across`) is a room whose min edge is on it.
