@@ -284,6 +284,20 @@ impl AppearanceGraph {
         self.graph.map(|_, &n| n, |_, e| e.similarity)
     }
 
+    /// The similarity graph of the edges a robot can drive along: those whose verification ended
+    /// [`Outcome::Verified`] with a relative pose. Edges without a pose (a pure rotation, a planar
+    /// scene, an appearance-only measure) stay out: no heading leads along them, and a pure
+    /// rotation between distant images is a symmetric look-alike (a corridor whose two walls are
+    /// alike seen from opposite sides), not a place. Node `i` is still image `i`.
+    pub fn posed_similarity_graph(&self) -> UnGraph<u32, f64> {
+        self.graph.filter_map(
+            |_, &n| Some(n),
+            |_, e| {
+                (e.outcome == Some(Outcome::Verified) && e.pose().is_some()).then_some(e.similarity)
+            },
+        )
+    }
+
     /// The record of the pair `{i, j}`, if it was evaluated.
     pub fn record(&self, i: usize, j: usize) -> Option<&PairRecord> {
         let (a, b) = (i.min(j) as u32, i.max(j) as u32);

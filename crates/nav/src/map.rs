@@ -99,34 +99,7 @@ impl NavMap {
 
     /// The nodes within `hops` edges of `node` (including `node`), sorted. O(V + E) worst case.
     pub fn neighbourhood(&self, node: usize, hops: usize) -> Vec<usize> {
-        let n = self.len();
-        if node >= n {
-            return Vec::new();
-        }
-        let mut seen = vec![false; n];
-        let mut frontier = vec![node];
-        if let Some(s) = seen.get_mut(node) {
-            *s = true;
-        }
-        for _ in 0..hops {
-            let mut next = Vec::new();
-            for &u in &frontier {
-                for v in self.graph.neighbors(NodeIndex::new(u)) {
-                    if let Some(s) = seen.get_mut(v.index())
-                        && !*s
-                    {
-                        *s = true;
-                        next.push(v.index());
-                    }
-                }
-            }
-            frontier = next;
-        }
-        seen.iter()
-            .enumerate()
-            .filter(|(_, s)| **s)
-            .map(|(i, _)| i)
-            .collect()
+        graph_neighbourhood(&self.graph, node, hops)
     }
 }
 
@@ -154,6 +127,89 @@ pub(crate) fn check_odometry(o: Option<&Motion>) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// The nodes within `hops` edges of `node` in `graph` (including `node`), sorted; empty for a
+/// node out of range. O(V + E) worst case.
+pub fn graph_neighbourhood(graph: &UnGraph<u32, f64>, node: usize, hops: usize) -> Vec<usize> {
+    let n = graph.node_count();
+    if node >= n {
+        return Vec::new();
+    }
+    let mut seen = vec![false; n];
+    let mut frontier = vec![node];
+    if let Some(s) = seen.get_mut(node) {
+        *s = true;
+    }
+    for _ in 0..hops {
+        let mut next = Vec::new();
+        for &u in &frontier {
+            for v in graph.neighbors(NodeIndex::new(u)) {
+                if let Some(s) = seen.get_mut(v.index())
+                    && !*s
+                {
+                    *s = true;
+                    next.push(v.index());
+                }
+            }
+        }
+        frontier = next;
+    }
+    seen.iter()
+        .enumerate()
+        .filter(|(_, s)| **s)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// The links a robot can drive along: the edges of `graph` with similarity `≥ min_similarity`
+/// that, for at least one of their two nodes, are among its `k` strongest (`k = 0`: no rank
+/// limit; ties broken by the lower node index) and at least `relative` times its strongest link.
+/// Node `i` stays node `i`.
+///
+/// A panorama matches images far down a corridor, and `1/S` grows slower than the distance, so
+/// the cheapest path of a dense map jumps along such far links, whose relative poses have little
+/// parallax and unreliable headings; a node's strongest links are its near neighbours.
+///
+/// Complexity: O(E log E).
+pub fn strongest_links(
+    graph: &UnGraph<u32, f64>,
+    k: usize,
+    min_similarity: f64,
+    relative: f64,
+) -> UnGraph<u32, f64> {
+    let n = graph.node_count();
+    let mut keep = vec![false; graph.edge_count()];
+    let mut per_node: Vec<Vec<(f64, usize, usize)>> = vec![Vec::new(); n];
+    for e in graph.edge_references() {
+        let s = *e.weight();
+        if !(s >= min_similarity) {
+            continue;
+        }
+        let (a, b) = (e.source().index(), e.target().index());
+        if let Some(v) = per_node.get_mut(a) {
+            v.push((s, b, e.id().index()));
+        }
+        if let Some(v) = per_node.get_mut(b) {
+            v.push((s, a, e.id().index()));
+        }
+    }
+    for v in &mut per_node {
+        v.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        let strongest = v.first().map_or(0.0, |x| x.0);
+        let limit = if k == 0 { v.len() } else { k };
+        for &(s, _, id) in v.iter().take(limit) {
+            if s >= relative * strongest
+                && let Some(f) = keep.get_mut(id)
+            {
+                *f = true;
+            }
+        }
+    }
+    graph.filter_map(
+        |_, &w| Some(w),
+        |id, &s| keep.get(id.index()).copied().unwrap_or(false).then_some(s),
+    )
 }
 
 /// How the robot perceives: matcher, verifier, similarity measure and their parameters.

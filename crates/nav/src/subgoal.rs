@@ -2,13 +2,14 @@
 
 use std::sync::Arc;
 
-use petgraph::graph::NodeIndex;
+use petgraph::graph::{NodeIndex, UnGraph};
 use topomap_graph::plan::dijkstra_cost_to_go;
 use topomap_traits::{Error, FeatureSet, Motion, NavStatus, NavStep, Navigator, Result, Sift};
 
 use crate::filter::{HeadingFilter, clamp_abs};
 use crate::map::{
     Approach, Comparison, NavMap, Perception, StopRule, best_match, check_features, check_odometry,
+    graph_neighbourhood, strongest_links,
 };
 
 /// Forward step per control cycle, metres.
@@ -51,7 +52,23 @@ pub struct SubgoalParams {
     /// `1/S` grows slower than the distance along a corridor, so the cheapest field follows long
     /// weak jumps whose relative poses have little parallax and unreliable headings.
     pub plan_min_similarity: f64,
+    /// The cost-to-go field and the candidates use only each node's `plan_neighbours` strongest
+    /// links ([`strongest_links`](crate::strongest_links); 0: every link). Default
+    /// [`DEFAULT_PLAN_NEIGHBOURS`].
+    pub plan_neighbours: usize,
+    /// ... and only links at least this fraction of the strongest link of one of their nodes
+    /// (in `[0, 1]`; default [`DEFAULT_PLAN_RELATIVE`]; 0: no such limit).
+    pub plan_relative: f64,
 }
+
+/// Default of [`SubgoalParams::plan_relative`]. Along the office corridor a panorama links to the
+/// image 1 m away with `S ≈ 0.23` and to one 8 m away with `S ≈ 0.10`; `1/S` makes the far link
+/// cheaper than the eight near ones, so without this rule the field jumps down the corridor.
+pub const DEFAULT_PLAN_RELATIVE: f64 = 0.5;
+
+/// Default of [`SubgoalParams::plan_neighbours`]: the ring of grid neighbours of a map taken every
+/// metre, with a margin.
+pub const DEFAULT_PLAN_NEIGHBOURS: usize = 8;
 
 /// Default of [`SubgoalParams::plan_min_similarity`]: twice the link threshold. In the simulated
 /// office, images 1 m apart score 0.3–0.5 and the links through doors up to 0.27, while the far
@@ -89,6 +106,8 @@ impl Default for SubgoalParams {
             lost_motion: Motion::STOP,
             selection: Selection::default(),
             plan_min_similarity: DEFAULT_PLAN_MIN_SIMILARITY,
+            plan_neighbours: DEFAULT_PLAN_NEIGHBOURS,
+            plan_relative: DEFAULT_PLAN_RELATIVE,
         }
     }
 }
@@ -131,6 +150,12 @@ impl SubgoalParams {
             return Err(Error::invalid(format!(
                 "subgoal params: plan_min_similarity {} must be finite and ≥ 0",
                 self.plan_min_similarity
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.plan_relative) {
+            return Err(Error::invalid(format!(
+                "subgoal params: plan_relative {} must be in [0, 1]",
+                self.plan_relative
             )));
         }
         if !self.lost_motion.is_valid() {
@@ -205,6 +230,7 @@ pub struct SubgoalNavigator {
     perception: Perception,
     goal: usize,
     params: SubgoalParams,
+    plan: UnGraph<u32, f64>,
     cost: Vec<f64>,
     location: Option<usize>,
     subgoal: Option<usize>,
@@ -237,12 +263,15 @@ impl SubgoalNavigator {
                 map.len()
             )));
         }
-        let min_s = params.plan_min_similarity;
-        let cost = dijkstra_cost_to_go(map.graph(), NodeIndex::new(goal), |e| {
+        let plan = strongest_links(
+            map.graph(),
+            params.plan_neighbours,
+            params.plan_min_similarity,
+            params.plan_relative,
+        );
+        let cost = dijkstra_cost_to_go(&plan, NodeIndex::new(goal), |e| {
             let s = *e.weight();
-            if s < min_s {
-                f64::INFINITY
-            } else if s.is_finite() && s > 0.0 {
+            if s.is_finite() && s > 0.0 {
                 1.0 / s
             } else {
                 f64::NAN
@@ -254,6 +283,7 @@ impl SubgoalNavigator {
             perception,
             goal,
             params,
+            plan,
             cost,
             location: None,
             subgoal: None,
@@ -376,10 +406,10 @@ impl Navigator for SubgoalNavigator {
         } else {
             let mut nodes = Vec::new();
             if let Some(l) = self.location {
-                nodes.extend(map.neighbourhood(l, self.params.hops));
+                nodes.extend(graph_neighbourhood(&self.plan, l, self.params.hops));
             }
             if let Some(s) = self.subgoal {
-                nodes.extend(map.neighbourhood(s, self.params.hops));
+                nodes.extend(graph_neighbourhood(&self.plan, s, self.params.hops));
             }
             if self.approach.active {
                 nodes.push(self.goal);

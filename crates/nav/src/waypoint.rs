@@ -38,10 +38,18 @@ pub struct WaypointParams {
     /// Steps in a row without a relative pose to the waypoint before relocalizing globally and
     /// re-planning (≥ 1; default [`MAX_LOST_STEPS`]).
     pub max_lost_steps: usize,
-    /// BFS routes only use edges with similarity `≥ min_route_similarity` (default 0: every edge,
-    /// the paper). The hop count ignores how weak an edge is, and the relative pose over a weak,
-    /// long edge is unreliable; raise this on dense graphs.
+    /// BFS routes only use edges with similarity `≥ min_route_similarity` (default
+    /// [`DEFAULT_PLAN_MIN_SIMILARITY`](crate::DEFAULT_PLAN_MIN_SIMILARITY); 0: every edge, the
+    /// paper). The hop count ignores how weak an edge is, and the relative pose over a weak,
+    /// long edge is unreliable.
     pub min_route_similarity: f64,
+    /// ... that are among the `route_neighbours` strongest links of one of their nodes (0: no
+    /// rank limit; default [`DEFAULT_PLAN_NEIGHBOURS`](crate::DEFAULT_PLAN_NEIGHBOURS)) ...
+    pub route_neighbours: usize,
+    /// ... and at least `route_relative` times that node's strongest link (in `[0, 1]`; default
+    /// [`DEFAULT_PLAN_RELATIVE`](crate::DEFAULT_PLAN_RELATIVE)); see
+    /// [`strongest_links`](crate::strongest_links).
+    pub route_relative: f64,
     /// The next waypoint counts as matched (the current one is reached) when the view's similarity
     /// to it exceeds the link threshold and `reach_fraction × S(current, next)`, the map edge's
     /// similarity (≥ 0; default 0: any match, the paper). At 1 the robot must see the next
@@ -62,7 +70,9 @@ impl Default for WaypointParams {
             max_direction_change: MAX_DIRECTION_CHANGE_DEG.to_radians(),
             max_turn: MAX_TURN_DEG.to_radians(),
             max_lost_steps: MAX_LOST_STEPS,
-            min_route_similarity: 0.0,
+            min_route_similarity: crate::DEFAULT_PLAN_MIN_SIMILARITY,
+            route_neighbours: crate::DEFAULT_PLAN_NEIGHBOURS,
+            route_relative: crate::DEFAULT_PLAN_RELATIVE,
             reach_fraction: 0.0,
             stop: StopRule::default(),
             lost_motion: Motion::STOP,
@@ -91,6 +101,12 @@ impl WaypointParams {
                     "waypoint params: {name} must be finite and > 0, got {v}"
                 )));
             }
+        }
+        if !(0.0..=1.0).contains(&self.route_relative) {
+            return Err(Error::invalid(format!(
+                "waypoint params: route_relative must be in [0, 1], got {}",
+                self.route_relative
+            )));
         }
         if !(self.min_route_similarity.is_finite() && self.min_route_similarity >= 0.0) {
             return Err(Error::invalid(format!(
@@ -219,10 +235,12 @@ impl WaypointFollower {
                 map.len()
             )));
         }
-        let min = params.min_route_similarity;
-        let route_graph = map
-            .graph()
-            .filter_map(|_, &n| Some(n), |_, &s| (s >= min).then_some(s));
+        let route_graph = crate::strongest_links(
+            map.graph(),
+            params.route_neighbours,
+            params.min_route_similarity,
+            params.route_relative,
+        );
         Ok(WaypointFollower {
             route_graph,
             map,

@@ -14,7 +14,10 @@
 //! with `nᵢ` independent standard normal draws (three per step, always drawn, so the random stream
 //! does not depend on collisions). The disk is swept along the translation and stops at the first
 //! wall contact: a collision is counted and, as the navigation paper's operators did, the robot is
-//! pushed back `push_back` metres along the wall normal (swept too, stopping at any other wall).
+//! helped on: it slides the rest of the step along the wall, or round the wall's end at a door
+//! jamb ([`RobotParams::slide`]); when it cannot slide (head on into a flat wall) it is pushed back
+//! `push_back` metres along the wall normal. Every such move is swept too, stopping at any other
+//! wall.
 //! The odometry reading is what the wheels measured: the commanded motion, the translation cut
 //! short in proportion at a collision, without the hidden slip and without the push.
 
@@ -23,12 +26,14 @@ use rand_chacha::ChaCha8Rng;
 use topomap_traits::{Error, Motion, Result};
 
 use crate::floorplan::{FloorPlan, WallSegment};
-use crate::paths::{clearance_to, closest_point_on_segment, disk_sweep_segment};
+use crate::paths::{clearance_to, closest_point_on_segment, disk_sweep_segment, distance};
 use crate::pose::{Pose2, wrap_angle};
 
 /// The sweep uses a radius this much larger than the robot's, so a robot stopped at a contact is
 /// never closer than its radius to the wall after rounding.
 const CONTACT_MARGIN: f64 = 1e-9;
+/// How far (metres) a robot in contact steps away from the wall before it slides along it.
+const SLIDE_CLEARANCE: f64 = 1e-6;
 
 /// Parameters of the simulated robot.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,6 +52,12 @@ pub struct RobotParams {
     /// Longest translation executed in one step, metres; longer commands are cut to it (the
     /// odometry then reports the executed distance). Default 2.
     pub max_distance_per_step: f64,
+    /// After a collision, slide the rest of the step along the wall (the part of the motion
+    /// parallel to it), as a bumper-guided robot or a helping operator does; at a wall's end (a
+    /// door jamb) the robot slides the rest of the step past the end, into the opening, even when
+    /// it hit the end head on. The push back then applies only when the robot did not slide.
+    /// Default true.
+    pub slide: bool,
 }
 
 impl Default for RobotParams {
@@ -58,6 +69,7 @@ impl Default for RobotParams {
             sigma_turn_per_m: 0.0,
             push_back: 0.15,
             max_distance_per_step: 2.0,
+            slide: true,
         }
     }
 }
@@ -108,7 +120,7 @@ pub struct StepOutcome {
     pub collided: bool,
     /// Distance really driven before stopping, metres.
     pub travelled: f64,
-    /// Distance the robot was pushed back after a collision, metres.
+    /// Distance the robot slid along the wall or was pushed back from it after a collision, metres.
     pub pushed: f64,
 }
 
@@ -276,11 +288,55 @@ impl Robot {
                 let c = closest_point_on_segment(pos, w.a, w.b);
                 let n = [pos[0] - c[0], pos[1] - c[1]];
                 let len = n[0].hypot(n[1]);
-                if len > 0.0 && self.params.push_back > 0.0 {
+                let rest = planned - travelled;
+                let mut slid = 0.0;
+                if self.params.slide && len > 0.0 && rest > 0.0 {
+                    let nu = [n[0] / len, n[1] / len];
+                    let along = u[0] * nu[0] + u[1] * nu[1];
+                    let mut t = [u[0] - along * nu[0], u[1] - along * nu[1]];
+                    let tl = t[0].hypot(t[1]);
+                    // At a wall's end (a jamb, a corner) the way round is past the end: away from
+                    // the rest of the segment.
+                    let past_end = if distance(c, w.a) < 1e-9 {
+                        Some([w.a[0] - w.b[0], w.a[1] - w.b[1]])
+                    } else if distance(c, w.b) < 1e-9 {
+                        Some([w.b[0] - w.a[0], w.b[1] - w.a[1]])
+                    } else {
+                        None
+                    };
+                    let (dir, amount) = match past_end {
+                        Some(e) => {
+                            // The tangent of the contact circle on the side past the end.
+                            let side = e[0] * -nu[1] + e[1] * nu[0];
+                            let s = if side >= 0.0 { 1.0 } else { -1.0 };
+                            ([-nu[1] * s, nu[0] * s], rest)
+                        }
+                        None if tl > 1e-6 => {
+                            t = [t[0] / tl, t[1] / tl];
+                            (t, rest * tl)
+                        }
+                        None => ([0.0, 0.0], 0.0),
+                    };
+                    if amount > 0.0 {
+                        // Step off the contact so that the slide starts clear of the wall.
+                        let off = [
+                            pos[0] + SLIDE_CLEARANCE * nu[0],
+                            pos[1] + SLIDE_CLEARANCE * nu[1],
+                        ];
+                        if clearance_to(&self.walls, off) > self.params.radius {
+                            pos = off;
+                        }
+                        let (moved, _) = self.sweep(pos, dir, amount);
+                        pos = [pos[0] + moved * dir[0], pos[1] + moved * dir[1]];
+                        slid = moved;
+                    }
+                }
+                pushed += slid;
+                if slid <= 1e-9 && len > 0.0 && self.params.push_back > 0.0 {
                     let nu = [n[0] / len, n[1] / len];
                     let (moved, _) = self.sweep(pos, nu, self.params.push_back);
                     pos = [pos[0] + moved * nu[0], pos[1] + moved * nu[1]];
-                    pushed = moved;
+                    pushed += moved;
                 }
             }
         }
@@ -358,6 +414,67 @@ mod tests {
             .unwrap();
         assert!((out.pose.x - 2.5).abs() < 1e-12);
         assert_eq!(out.odometry.distance, 0.5);
+    }
+
+    #[test]
+    fn a_collision_slides_along_the_wall_and_round_a_jamb() {
+        let plan = FloorPlan::office();
+        // In the corridor, heading north-east into the north wall (y = 2) between doors.
+        let mut robot =
+            Robot::new(&plan, Pose2::new(5.0, 1.5, 0.0), RobotParams::default(), 0).unwrap();
+        let out = robot
+            .execute(&Motion {
+                turn: std::f64::consts::FRAC_PI_4,
+                direction: 0.0,
+                distance: 1.0,
+            })
+            .unwrap();
+        assert!(out.collided);
+        // Stopped 0.2 m from the wall, then slid east by the parallel part of the rest.
+        assert!((out.pose.y - 1.8).abs() < 1e-5, "{:?}", out.pose);
+        let rest = 1.0 - out.travelled;
+        let expect_x = 5.0 + out.travelled * 0.5f64.sqrt() + rest * 0.5f64.sqrt();
+        assert!((out.pose.x - expect_x).abs() < 1e-6, "{:?}", out.pose);
+        assert!((out.pushed - rest * 0.5f64.sqrt()).abs() < 1e-6);
+        // Head on into the west jamb of the door at x = 9 (opening 8.5..9.5), from the north:
+        // the robot slides past the jamb into the opening instead of stopping there.
+        let mut robot = Robot::new(
+            &plan,
+            Pose2::new(8.5, 3.0, -std::f64::consts::FRAC_PI_2),
+            RobotParams::default(),
+            0,
+        )
+        .unwrap();
+        let out = robot
+            .execute(&Motion {
+                turn: 0.0,
+                direction: 0.0,
+                distance: 1.0,
+            })
+            .unwrap();
+        assert!(out.collided);
+        assert!(out.pushed > 0.15 && out.pose.x > 8.6, "{out:?}");
+        assert!(clearance_to(&plan.walls(), out.pose.position()) >= 0.2 - 1e-9);
+        // Without sliding it is pushed back instead.
+        let params = RobotParams {
+            slide: false,
+            ..RobotParams::default()
+        };
+        let mut robot = Robot::new(
+            &plan,
+            Pose2::new(8.5, 3.0, -std::f64::consts::FRAC_PI_2),
+            params,
+            0,
+        )
+        .unwrap();
+        let out = robot
+            .execute(&Motion {
+                turn: 0.0,
+                direction: 0.0,
+                distance: 1.0,
+            })
+            .unwrap();
+        assert!(out.collided && (out.pose.y - 2.35).abs() < 1e-6, "{out:?}");
     }
 
     #[test]

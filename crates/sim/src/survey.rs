@@ -93,7 +93,7 @@ pub const DOOR_OFFSETS: [f64; 2] = [0.5, 1.0];
 /// ```
 /// use topomap_sim::{floorplan::FloorPlan, survey::survey_poses};
 /// let poses = survey_poses(&FloorPlan::office(), 1.0, 0.4, Some(7))?;
-/// assert_eq!(poses.len(), 216 + 6 * 5 - 3 * 3);
+/// assert_eq!(poses.len(), 216 + 6 * 5 - 3); // facing doors share the pose between them
 /// # Ok::<(), topomap_traits::Error>(())
 /// ```
 pub fn survey_poses(

@@ -297,6 +297,50 @@ fn clamp01(v: f32) -> f32 {
     v.clamp(0.0, 1.0)
 }
 
+/// Texels (width × height) of the wall textures: 18 m × 3 m at the default 128 texels per metre,
+/// so that no wall of the office shows the same texel pattern twice.
+pub const WALL_TEXELS: (usize, usize) = (2304, 384);
+/// Texels (width × height) of the floor and ceiling textures: 8 m × 8 m at the default density.
+pub const FLOOR_TEXELS: (usize, usize) = (1024, 1024);
+
+/// Fractal noise like [`fbm`] with the frequencies of a `size`-texel tile but no period: the
+/// pattern never repeats (used for the large surface textures).
+pub fn fbm_free(
+    seed: u64,
+    x: f32,
+    y: f32,
+    size: usize,
+    base_cells: u32,
+    octaves: u32,
+    persistence: f32,
+) -> f32 {
+    let mut sum = 0.0;
+    let mut amp = 1.0;
+    let mut norm = 0.0;
+    let mut cells = base_cells.max(1);
+    for o in 0..octaves.max(1) {
+        let k = cells as f32 / size.max(1) as f32;
+        sum += amp * value_noise(mix64(seed ^ u64::from(o)), x * k, y * k, u32::MAX);
+        norm += amp;
+        amp *= persistence;
+        cells = cells.saturating_mul(2);
+    }
+    sum / norm
+}
+
+/// `width × height` texels of `f` at texel centres, rows in parallel (deterministic order).
+fn tile_wh(width: usize, height: usize, f: impl Fn(f32, f32) -> f32 + Sync) -> Vec<f32> {
+    use rayon::prelude::*;
+    (0..height)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            let f = &f;
+            (0..width).map(move |x| clamp01(f(x as f32 + 0.5, y as f32 + 0.5)))
+        })
+        .collect()
+}
+
+#[allow(dead_code)]
 fn tile(size: usize, f: impl Fn(f32, f32) -> f32) -> Vec<f32> {
     let mut out = Vec::with_capacity(size * size);
     for y in 0..size {
@@ -341,27 +385,28 @@ impl WallStyle {
 /// pattern details come from `hash(plan_seed, style)`. Complexity O(SURFACE_TEXELS²).
 pub fn wall_texture(plan_seed: u64, style: u32) -> Result<Texture> {
     let n = SURFACE_TEXELS;
+    let (tw, th) = WALL_TEXELS;
     let seed = hash3(plan_seed, 0x57A1, u64::from(style));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let base: f32 = rng.random_range(0.45..0.75);
     let texels = match WallStyle::of(style) {
         WallStyle::Plaster => {
             let amp: f32 = rng.random_range(0.10..0.2);
-            tile(n, |x, y| {
+            tile_wh(tw, th, |x, y| {
                 let s = unit_hash(hash3(seed, x as u64, y as u64));
                 let speck = if s > 0.985 { -0.15 } else { 0.0 };
-                base + amp * (fbm(seed, x, y, n, 4, 6, 0.6) - 0.5) + speck
+                base + amp * (fbm_free(seed, x, y, n, 4, 6, 0.6) - 0.5) + speck
             })
         }
         WallStyle::Wood => {
             let planks = [8u32, 10, 12, 16][rng.random_range(0..4usize)];
             let pw = n as f32 / planks as f32;
             let contrast: f32 = rng.random_range(0.15..0.3);
-            tile(n, |x, y| {
+            tile_wh(tw, th, |x, y| {
                 let k = (x / pw).floor();
                 let fx = x / pw - k;
                 let shade = unit_hash(hash3(seed, 7, k as u64)) - 0.5;
-                let grain = value_noise(seed ^ 0xA5, x * 0.5, y * 0.03, n as u32 / 2);
+                let grain = value_noise(seed ^ 0xA5, x * 0.5, y * 0.03, u32::MAX);
                 let rings = (x * 0.9 + 6.0 * grain + 4.0 * (y * 0.02).sin()).sin();
                 let gap = if !(0.05..=0.95).contains(&fx) {
                     -0.3
@@ -377,17 +422,17 @@ pub fn wall_texture(plan_seed: u64, style: u32) -> Result<Texture> {
             let bh = n as f32 / rows as f32;
             let bw = n as f32 / (n as f32 / bw).round();
             let mortar: f32 = rng.random_range(0.75..0.9);
-            tile(n, |x, y| {
+            tile_wh(tw, th, |x, y| {
                 let r = (y / bh).floor();
                 let off = if (r as i64) % 2 == 1 { 0.5 * bw } else { 0.0 };
-                let xx = (x + off).rem_euclid(n as f32);
+                let xx = x + off;
                 let c = (xx / bw).floor();
                 let (fx, fy) = (xx / bw - c, y / bh - r);
                 if fx < 2.0 / bw || fy < 2.0 / bh {
                     return mortar + 0.05 * (unit_hash(hash3(seed, x as u64, y as u64)) - 0.5);
                 }
                 let shade = unit_hash(hash3(seed, r as u64, c as u64)) - 0.5;
-                base * 0.8 + 0.3 * shade + 0.12 * (fbm(seed ^ 3, x, y, n, 16, 3, 0.5) - 0.5)
+                base * 0.8 + 0.3 * shade + 0.12 * (fbm_free(seed ^ 3, x, y, n, 16, 3, 0.5) - 0.5)
             })
         }
         WallStyle::Wallpaper => {
@@ -395,77 +440,90 @@ pub fn wall_texture(plan_seed: u64, style: u32) -> Result<Texture> {
             let cell = n as f32 / reps as f32;
             let motif = rng.random_range(0..3u32);
             let fg = if base > 0.6 { base - 0.3 } else { base + 0.25 };
-            tile(n, |x, y| {
+            tile_wh(tw, th, |x, y| {
                 let (fx, fy) = ((x / cell).fract() - 0.5, (y / cell).fract() - 0.5);
                 let stripe = if ((x / cell) * 4.0).fract() < 0.08 {
                     0.08
                 } else {
                     0.0
                 };
-                let inside = match motif {
-                    0 => fx.abs() + fy.abs() < 0.3, // diamonds
-                    1 => fx * fx + fy * fy < 0.06,  // dots
-                    _ => (fx.abs() < 0.06) || (fy.abs() < 0.06 && fx.abs() < 0.3), // crosses
-                };
-                let t = 0.03 * (fbm(seed, x, y, n, 8, 3, 0.5) - 0.5);
+                // Each motif varies a little and a few are missing, so the paper does not repeat
+                // exactly (a perfectly periodic wall defeats the ratio test and links distant
+                // places).
+                let id = hash3(
+                    seed ^ 0x3A11,
+                    fast_floor(x / cell) as u64,
+                    fast_floor(y / cell) as u64,
+                );
+                let fg = fg + 0.2 * (unit_hash(id) - 0.5);
+                let present = unit_hash(mix64(id)) > 0.15;
+                let inside = present
+                    && match motif {
+                        0 => fx.abs() + fy.abs() < 0.3, // diamonds
+                        1 => fx * fx + fy * fy < 0.06,  // dots
+                        _ => (fx.abs() < 0.06) || (fy.abs() < 0.06 && fx.abs() < 0.3), // crosses
+                    };
+                let t = 0.03 * (fbm_free(seed, x, y, n, 8, 3, 0.5) - 0.5);
                 (if inside { fg } else { base }) + stripe + t
             })
         }
     };
-    Texture::new(n, n, texels, true)
+    Texture::new(tw, th, texels, true)
 }
 
-/// A tileable floor texture ([`SURFACE_TEXELS`]² texels) for room style `style`: tiles with
+/// A floor texture ([`FLOOR_TEXELS`] texels, no repeats within 8 m) for room style `style`: tiles with
 /// random shades and grout for even `hash`, carpet (fine fractal noise) otherwise.
 pub fn floor_texture(plan_seed: u64, style: u32) -> Result<Texture> {
     let n = SURFACE_TEXELS;
+    let (tw, th) = FLOOR_TEXELS;
     let seed = hash3(plan_seed, 0xF100, u64::from(style));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let base: f32 = rng.random_range(0.3..0.6);
     let texels = if rng.random_bool(0.5) {
         let per = [4u32, 8][rng.random_range(0..2usize)];
         let cell = n as f32 / per as f32;
-        tile(n, |x, y| {
+        tile_wh(tw, th, |x, y| {
             let (cx, cy) = ((x / cell).floor(), (y / cell).floor());
             let (fx, fy) = ((x / cell).fract(), (y / cell).fract());
             if fx < 0.03 || fy < 0.03 {
                 return base * 0.5;
             }
             let shade = unit_hash(hash3(seed, cx as u64, cy as u64)) - 0.5;
-            base + 0.2 * shade + 0.06 * (fbm(seed, x, y, n, 16, 3, 0.5) - 0.5)
+            base + 0.2 * shade + 0.06 * (fbm_free(seed, x, y, n, 16, 3, 0.5) - 0.5)
         })
     } else {
-        tile(n, |x, y| {
-            base + 0.25 * (fbm(seed, x, y, n, 8, 5, 0.7) - 0.5)
+        tile_wh(tw, th, |x, y| {
+            base + 0.25 * (fbm_free(seed, x, y, n, 8, 5, 0.7) - 0.5)
                 + 0.1 * (unit_hash(hash3(seed, x as u64, y as u64)) - 0.5)
         })
     };
-    Texture::new(n, n, texels, true)
+    Texture::new(tw, th, texels, true)
 }
 
-/// A tileable ceiling texture ([`SURFACE_TEXELS`]² texels covering 2 m): 0.5 m panels with
-/// dark seams, some of them bright lamps.
+/// A ceiling texture ([`FLOOR_TEXELS`] texels): 0.5 m panels with dark seams, a random fifth of
+/// them bright lamps.
 pub fn ceiling_texture(plan_seed: u64, style: u32) -> Result<Texture> {
     let n = SURFACE_TEXELS;
+    let (tw, th) = FLOOR_TEXELS;
     let seed = hash3(plan_seed, 0xCE11, u64::from(style));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let base: f32 = rng.random_range(0.6..0.8);
     let cell = n as f32 / 4.0;
-    let texels = tile(n, |x, y| {
+    let texels = tile_wh(tw, th, |x, y| {
         let (cx, cy) = ((x / cell).floor(), (y / cell).floor());
         let (fx, fy) = ((x / cell).fract(), (y / cell).fract());
         if fx < 0.03 || fy < 0.03 {
             return base * 0.55;
         }
-        if (cx as u64 + 4 * cy as u64) % 5 == (seed % 5)
+        if unit_hash(hash3(seed ^ 0x1A, cx as u64, cy as u64)) < 0.2
             && (0.15..0.85).contains(&fx)
             && (0.15..0.85).contains(&fy)
         {
             return 1.0;
         }
-        base + 0.08 * (fbm(seed, x, y, n, 16, 3, 0.5) - 0.5)
+        base + 0.08 * (fbm_free(seed, x, y, n, 16, 3, 0.5) - 0.5)
     });
-    Texture::new(n, n, texels, true)
+    Texture::new(tw, th, texels, true)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -699,10 +757,18 @@ mod tests {
 
     #[test]
     fn pyramid_levels_halve_down_to_one_texel_and_keep_the_mean() {
-        let t = wall_texture(1, 2).unwrap();
-        assert_eq!(t.level_count(), 9); // 256 → 1
-        let mean0: f32 = t.levels[0].data.iter().sum::<f32>() / (256.0 * 256.0);
-        assert!((t.mean() - mean0).abs() < 1e-4, "{} {}", t.mean(), mean0);
+        // A power-of-two texture: every box filter step averages whole 2 × 2 blocks.
+        let t = floor_texture(1, 2).unwrap();
+        assert_eq!(t.level_count(), 11); // 1024² → 1
+        assert_eq!(wall_texture(1, 2).unwrap().level_count(), 12); // 2304 × 384 → 1 × 1
+        let (w, h) = FLOOR_TEXELS;
+        let mean0 = t.levels[0].data.iter().map(|&v| f64::from(v)).sum::<f64>() / (w * h) as f64;
+        assert!(
+            (f64::from(t.mean()) - mean0).abs() < 1e-4,
+            "{} {}",
+            t.mean(),
+            mean0
+        );
     }
 
     #[test]
@@ -750,16 +816,30 @@ mod tests {
     }
 
     #[test]
-    fn wall_styles_differ_and_tile() {
+    fn wall_styles_differ_wrap_and_do_not_repeat_within_a_wall() {
         let t: Vec<Texture> = (0..4).map(|s| wall_texture(2007, s).unwrap()).collect();
+        let (w, h) = WALL_TEXELS;
         for i in 0..4 {
             for j in 0..i {
                 assert_ne!(t[i], t[j]);
             }
-            // Tiling: sampling one period apart gives the same value.
+            // Wrapping: sampling one texture width apart gives the same value.
             let a = t[i].sample(10.3, 20.7, 0.0);
-            let b = t[i].sample(10.3 + 256.0, 20.7 - 256.0, 0.0);
+            let b = t[i].sample(10.3 + w as f32, 20.7 - h as f32, 0.0);
             assert!((a - b).abs() < 1e-5);
+            // No 2 m (256-texel) period: texels one old tile apart differ.
+            let d = &t[i].levels[0].data;
+            let mut diff = 0.0f32;
+            for y in 0..h {
+                for x in 0..w - 256 {
+                    diff += (d[y * w + x] - d[y * w + x + 256]).abs();
+                }
+            }
+            let mean = diff / (h * (w - 256)) as f32;
+            assert!(
+                mean > 0.02,
+                "style {i}: mean difference {mean} one tile apart"
+            );
         }
         assert!(floor_texture(1, 1).is_ok() && ceiling_texture(1, 1).is_ok());
         assert!(person_texture(3).is_ok());

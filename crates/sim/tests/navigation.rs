@@ -71,13 +71,20 @@ fn map_links_rooms_only_through_their_doors_without_the_aliased_pair() {
     );
 }
 
-fn room_to_room(people: usize) {
+fn room_to_room(start: Pose2, goal: [f64; 2], people: usize, seed: u64) {
     let map = map();
     let nav_map = map.nav_map();
-    // From office S2 through the corridor into office N2.
-    let start = Pose2::new(9.0, -4.0, 1.0);
-    let goal = map.node_near([10.0, 5.5]);
-    let r = navigate(map, &nav_map, Controller::Subgoal, start, goal, people, 2).unwrap();
+    let goal = map.node_near(goal);
+    let r = navigate(
+        map,
+        &nav_map,
+        Controller::Subgoal,
+        start,
+        goal,
+        people,
+        seed,
+    )
+    .unwrap();
     println!(
         "people {people}: arrived {}, {} steps, driven {:.2} m, shortest {:.2} m, ratio {:.3}, end \
          {:.2} m from the goal image, {} collisions",
@@ -106,10 +113,17 @@ fn room_to_room(people: usize) {
 
 #[test]
 fn subgoal_controller_drives_from_room_to_room() {
-    room_to_room(0);
+    // From office S2 through the corridor into office N2.
+    room_to_room(Pose2::new(9.0, -4.0, 1.0), [10.0, 5.5], 0, 2);
+}
+
+#[test]
+fn subgoal_controller_drives_down_the_corridor_to_a_far_room() {
+    // From office N3 (north-east) along the corridor into office S1 (south-west), 18.8 m.
+    room_to_room(Pose2::new(16.5, 5.0, 3.0), [3.0, -3.0], 0, 1);
 }
 
 #[test]
 fn subgoal_controller_still_arrives_with_four_people_walking_along() {
-    room_to_room(4);
+    room_to_room(Pose2::new(9.0, -4.0, 1.0), [10.0, 5.5], 4, 2);
 }

@@ -162,8 +162,12 @@ impl SurveyMap {
     pub fn nav_map(&self) -> Arc<NavMap> {
         let camera: Arc<dyn CameraModel> = self.camera.clone();
         Arc::new(
-            NavMap::new(self.features.clone(), camera, self.graph.similarity_graph())
-                .expect("survey map is a valid navigation map"),
+            NavMap::new(
+                self.features.clone(),
+                camera,
+                self.graph.posed_similarity_graph(),
+            )
+            .expect("survey map is a valid navigation map"),
         )
     }
 
