@@ -453,6 +453,20 @@ fn tum_frames_graph_poses_agree_with_mocap() {
                 < 1e-9
         );
     }
+    // The drivable graph holds exactly the verified edges with a pose, node for node.
+    let posed = g.posed_similarity_graph();
+    assert_eq!(posed.node_count(), g.graph.node_count());
+    assert_eq!(posed.edge_count(), errors.len());
+    for r in petgraph::visit::IntoEdgeReferences::edge_references(&posed) {
+        use petgraph::visit::EdgeRef;
+        let e = g
+            .graph
+            .find_edge(r.source(), r.target())
+            .expect("edge of the graph");
+        let w = &g.graph[e];
+        assert_eq!(w.similarity, *r.weight());
+        assert!(w.pose().is_some() && w.outcome == Some(topomap_traits::Outcome::Verified));
+    }
     errors.sort_by(f64::total_cmp);
     assert!(errors.len() >= 30, "{} posed edges", errors.len());
     let median = errors[errors.len() / 2];

@@ -1,6 +1,15 @@
-//! Builds the map of the simulated office from rendered panoramas and reports it.
+//! The simulated-office experiment: renders the survey panoramas of `FloorPlan::office()`, builds
+//! the appearance graph (vocabulary-tree shortlist, planar 4-point verification, inlier ratio),
+//! drives room-to-room routes with both controllers and measures heading errors on rendered
+//! pairs.
 //!
 //! `cargo run --release -p topomap-sim --example building`
+//!
+//! Environment: `TOPOMAP_PEOPLE=0,1,2,3,4` (people walking along; default 0),
+//! `TOPOMAP_CONTROLLER=subgoal|waypoint`, `TOPOMAP_HEADINGS=pairs[,people]` (heading study only),
+//! `TOPOMAP_K` (shortlist length, 0 = all pairs), `TOPOMAP_MAP_ONLY=1` (map report only, with
+//! `TOPOMAP_PAIR=xa,ya,xb,yb` to inspect one pair), `TOPOMAP_TRACE=x,y,θ,gx,gy[,1]` (every step of
+//! one run), `TOPOMAP_FIELD=gx,gy,x,y` (a node's planning links and cost-to-go).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 #[path = "../tests/common/mod.rs"]
@@ -120,6 +129,9 @@ fn main() {
         headings(&map, &spec);
         return;
     }
+    if std::env::var("TOPOMAP_PEOPLE").is_err() && std::env::var("TOPOMAP_CONTROLLER").is_err() {
+        headings(&map, "40");
+    }
     if let Ok(spec) = std::env::var("TOPOMAP_FIELD") {
         field(&map, &spec);
         return;
@@ -195,7 +207,7 @@ fn runs(map: &common::SurveyMap) {
                 .map(|x| x.parse().expect("TOPOMAP_PEOPLE"))
                 .collect()
         })
-        .unwrap_or_else(|_| (0..=4).collect());
+        .unwrap_or_else(|_| vec![0]);
     let controllers = match std::env::var("TOPOMAP_CONTROLLER").as_deref() {
         Ok("subgoal") => vec![common::Controller::Subgoal],
         Ok("waypoint") => vec![common::Controller::Waypoint],
@@ -339,7 +351,7 @@ fn headings(map: &common::SurveyMap, spec: &str) {
             Pose2::new(
                 rng.random_range(room.min[0] + m..room.max[0] - m),
                 rng.random_range(room.min[1] + m..room.max[1] - m),
-                rng.random_range(-3.14..3.14),
+                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
             )
         };
         let (a, b) = (p(), p());
@@ -349,7 +361,7 @@ fn headings(map: &common::SurveyMap, spec: &str) {
         }
         let mut scene = Scene::default();
         for k in 0..people {
-            let ang = rng.random_range(-3.14..3.14f64);
+            let ang: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
             let dist = rng.random_range(0.8..1.5);
             let q = [b.x + dist * ang.cos(), b.y + dist * ang.sin()];
             if topomap_sim::paths::clearance_to(&walls, q) > 0.3
