@@ -14,7 +14,8 @@
 //!
 //! **The map** ([`NavMap`]): node `i` of the similarity graph is map image `i` (its feature set is
 //! `features[i]`); edge weight = similarity `S > 0` (as
-//! `topomap_graph::build::AppearanceGraph::similarity_graph` returns). **One camera model** is
+//! `topomap_graph::build::AppearanceGraph::posed_similarity_graph` returns: the edges with a relative
+//! pose, the only ones a robot can steer along). **One camera model** is
 //! shared by the map images and the robot's views (the robot drives with the camera that recorded
 //! the map; keypoints of views and map images are pixels of that camera).
 //!

@@ -33,7 +33,8 @@ pub struct NavMap {
 impl NavMap {
     /// A map from the feature sets of its images, the camera that took them (and that the robot
     /// drives with) and the similarity graph, e.g.
-    /// `topomap_graph::build::AppearanceGraph::similarity_graph()`.
+    /// `topomap_graph::build::AppearanceGraph::posed_similarity_graph()` (drivable edges only; the
+    /// full `similarity_graph()` also works, but pure-rotation look-alikes then shorten the field).
     ///
     /// Errors ([`InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)): a graph whose
     /// node count differs from the number of feature sets, an edge weight that is not finite and

@@ -171,18 +171,24 @@ impl SubgoalParams {
 /// The navigation paper's controller (Booij, Terwijn, Zivkovic, Kröse).
 ///
 /// Construction computes the cost-to-go `D_i` of every node to the goal (Dijkstra, edge cost
-/// `1/S`). Each [`step`](Navigator::step):
+/// `1/S`) on the planning graph: the map's links of similarity ≥
+/// [`plan_min_similarity`](SubgoalParams::plan_min_similarity) among the
+/// [`plan_neighbours`](SubgoalParams::plan_neighbours) strongest of one of their nodes and at
+/// least [`plan_relative`](SubgoalParams::plan_relative) of its strongest (all links with
+/// `0, 0, 0`: the paper). Each [`step`](Navigator::step):
 ///
 /// 1. The stored headings are rotated by the robot's turn since the last step (odometry, or the
 ///    commanded turn when `None`).
 /// 2. Localization: globally (best-similarity node over all nodes or the index shortlist) at the
 ///    start and after [`max_failed_headings`](SubgoalParams::max_failed_headings) consecutive
 ///    failed headings; otherwise the view is compared with the nodes within `hops` of the
-///    location and of the last subgoal (plus the goal during the final approach), and the best
-///    match becomes the location.
-/// 3. Subgoal: among the matching candidates with a relative pose, the one with the lowest
-///    cost-to-go (ties: higher similarity, then lower index) — never farther from the goal than
-///    the location when the location has a pose. No such candidate: a failed heading.
+///    location and of the last subgoal in the planning graph (the map's strongest links,
+///    [`strongest_links`](crate::strongest_links)), plus the goal during the final approach, and
+///    the best match becomes the location.
+/// 3. Subgoal: among the candidates the view matches with a relative pose and a similarity of at
+///    least [`plan_min_similarity`](SubgoalParams::plan_min_similarity), the one with the lowest
+///    cost-to-go ([`Selection::CostToGo`], the paper; ties: higher similarity, then lower index)
+///    or the lowest `1/S + D` ([`Selection::ViaView`]). No such candidate: a failed heading.
 /// 4. The heading to the subgoal ([`ground_heading`](topomap_traits::RelativePose::ground_heading))
 ///    enters the recency-weighted [`HeadingFilter`]; the command turns by the filtered heading
 ///    (limited to `max_turn`) and drives `step_distance` forward. Without any heading: stand still.

@@ -279,13 +279,29 @@ pub fn fbm(
     octaves: u32,
     persistence: f32,
 ) -> f32 {
+    fbm_with(seed, x, y, size, base_cells, octaves, persistence, true)
+}
+
+/// [`fbm`] (periodic) or [`fbm_free`] (no period).
+#[allow(clippy::too_many_arguments)]
+fn fbm_with(
+    seed: u64,
+    x: f32,
+    y: f32,
+    size: usize,
+    base_cells: u32,
+    octaves: u32,
+    persistence: f32,
+    periodic: bool,
+) -> f32 {
     let mut sum = 0.0;
     let mut amp = 1.0;
     let mut norm = 0.0;
     let mut cells = base_cells.max(1);
     for o in 0..octaves.max(1) {
         let k = cells as f32 / size.max(1) as f32;
-        sum += amp * value_noise(mix64(seed ^ u64::from(o)), x * k, y * k, cells);
+        let period = if periodic { cells } else { u32::MAX };
+        sum += amp * value_noise(mix64(seed ^ u64::from(o)), x * k, y * k, period);
         norm += amp;
         amp *= persistence;
         cells = cells.saturating_mul(2);
@@ -314,18 +330,7 @@ pub fn fbm_free(
     octaves: u32,
     persistence: f32,
 ) -> f32 {
-    let mut sum = 0.0;
-    let mut amp = 1.0;
-    let mut norm = 0.0;
-    let mut cells = base_cells.max(1);
-    for o in 0..octaves.max(1) {
-        let k = cells as f32 / size.max(1) as f32;
-        sum += amp * value_noise(mix64(seed ^ u64::from(o)), x * k, y * k, u32::MAX);
-        norm += amp;
-        amp *= persistence;
-        cells = cells.saturating_mul(2);
-    }
-    sum / norm
+    fbm_with(seed, x, y, size, base_cells, octaves, persistence, false)
 }
 
 /// `width × height` texels of `f` at texel centres, rows in parallel (deterministic order).
