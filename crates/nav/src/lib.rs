@@ -57,12 +57,11 @@ mod waypoint;
 pub use filter::{HeadingFilter, clamp_abs, limit_direction_and_turn, wrap_angle};
 pub use map::{
     Comparison, DEFAULT_STOP_PATIENCE, DEFAULT_STOP_SIMILARITY, LINK_THRESHOLD, NavMap, Perception,
-    StopRule, comparison_seed, graph_neighbourhood, strongest_links,
+    StopRule, comparison_seed, drivable_links, graph_neighbourhood,
 };
 pub use subgoal::{
-    DEFAULT_FILTER_DECAY, DEFAULT_FILTER_LENGTH, DEFAULT_PLAN_MIN_SIMILARITY,
-    DEFAULT_PLAN_NEIGHBOURS, DEFAULT_PLAN_RELATIVE, DEFAULT_STEP_DISTANCE, MAX_FAILED_HEADINGS,
-    Selection, SubgoalNavigator, SubgoalParams,
+    DEFAULT_BYPASS_HOPS, DEFAULT_FILTER_DECAY, DEFAULT_FILTER_LENGTH, DEFAULT_PLAN_MIN_SIMILARITY,
+    DEFAULT_STEP_DISTANCE, MAX_FAILED_HEADINGS, Selection, SubgoalNavigator, SubgoalParams,
 };
 pub use waypoint::{
     MAX_DIRECTION_CHANGE_DEG, MAX_LOST_STEPS, MAX_TURN_DEG, PASSED_STEPS, WaypointFollower,

@@ -164,52 +164,75 @@ pub fn graph_neighbourhood(graph: &UnGraph<u32, f64>, node: usize, hops: usize) 
 }
 
 /// The links a robot can drive along: the edges of `graph` with similarity `≥ min_similarity`
-/// that, for at least one of their two nodes, are among its `k` strongest (`k = 0`: no rank
-/// limit; ties broken by the lower node index) and at least `relative` times its strongest link.
-/// Node `i` stays node `i`.
+/// that no chain of at most `bypass_hops` strictly stronger links bypasses — edge `(i, j)` is
+/// dropped when such a chain joins `i` to `j` (with 2 hops this is Toussaint's relative
+/// neighbourhood graph with `1/S` as the distance; `bypass_hops < 2`: only the threshold).
+/// Node `i` stays node `i`; a connected graph stays connected (the maximum spanning tree of `S`
+/// survives: its edges are never bypassed by stronger ones).
 ///
 /// A panorama matches images far down a corridor, and `1/S` grows slower than the distance, so
 /// the cheapest path of a dense map jumps along such far links, whose relative poses have little
-/// parallax and unreliable headings; a node's strongest links are its near neighbours.
+/// parallax and which the robot loses as soon as it moves; the images in between link both ends
+/// more strongly, so the rule drops those links without a tuned threshold.
 ///
-/// Complexity: O(E log E).
-pub fn strongest_links(
+/// Complexity: O(E · Δ^h) for maximum degree Δ and `h = bypass_hops` (stronger links only, so
+/// far less in practice).
+pub fn drivable_links(
     graph: &UnGraph<u32, f64>,
-    k: usize,
     min_similarity: f64,
-    relative: f64,
+    bypass_hops: usize,
 ) -> UnGraph<u32, f64> {
     let n = graph.node_count();
-    let mut keep = vec![false; graph.edge_count()];
-    let mut per_node: Vec<Vec<(f64, usize, usize)>> = vec![Vec::new(); n];
+    let mut adj: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     for e in graph.edge_references() {
         let s = *e.weight();
         if !(s >= min_similarity) {
             continue;
         }
         let (a, b) = (e.source().index(), e.target().index());
-        if let Some(v) = per_node.get_mut(a) {
-            v.push((s, b, e.id().index()));
+        if let Some(v) = adj.get_mut(a) {
+            v.push((b, s));
         }
-        if let Some(v) = per_node.get_mut(b) {
-            v.push((s, a, e.id().index()));
+        if let Some(v) = adj.get_mut(b) {
+            v.push((a, s));
         }
     }
-    for v in &mut per_node {
-        v.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
-        let strongest = v.first().map_or(0.0, |x| x.0);
-        let limit = if k == 0 { v.len() } else { k };
-        for &(s, _, id) in v.iter().take(limit) {
-            if s >= relative * strongest
-                && let Some(f) = keep.get_mut(id)
-            {
-                *f = true;
-            }
-        }
+    for v in &mut adj {
+        v.sort_by_key(|x| x.0);
     }
     graph.filter_map(
         |_, &w| Some(w),
-        |id, &s| keep.get(id.index()).copied().unwrap_or(false).then_some(s),
+        |id, &s| {
+            let (a, b) = graph.edge_endpoints(id)?;
+            let (a, b) = (a.index(), b.index());
+            if !(s >= min_similarity) {
+                return None;
+            }
+            if bypass_hops >= 2 {
+                // Breadth-first over strictly stronger links, at most `bypass_hops` deep.
+                let mut frontier = vec![a];
+                let mut seen = vec![a];
+                for _ in 0..bypass_hops {
+                    let mut next = Vec::new();
+                    for &u in &frontier {
+                        for &(k, suk) in adj.get(u).map_or(&[][..], |v| v.as_slice()) {
+                            if suk > s && !seen.contains(&k) {
+                                if k == b {
+                                    return None;
+                                }
+                                seen.push(k);
+                                next.push(k);
+                            }
+                        }
+                    }
+                    frontier = next;
+                    if frontier.is_empty() {
+                        break;
+                    }
+                }
+            }
+            Some(s)
+        },
     )
 }
 

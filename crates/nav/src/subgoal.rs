@@ -9,7 +9,7 @@ use topomap_traits::{Error, FeatureSet, Motion, NavStatus, NavStep, Navigator, R
 use crate::filter::{HeadingFilter, clamp_abs};
 use crate::map::{
     Approach, Comparison, NavMap, Perception, StopRule, best_match, check_features, check_odometry,
-    graph_neighbourhood, strongest_links,
+    drivable_links, graph_neighbourhood,
 };
 
 /// Forward step per control cycle, metres.
@@ -52,23 +52,17 @@ pub struct SubgoalParams {
     /// `1/S` grows slower than the distance along a corridor, so the cheapest field follows long
     /// weak jumps whose relative poses have little parallax and unreliable headings.
     pub plan_min_similarity: f64,
-    /// The cost-to-go field and the candidates use only each node's `plan_neighbours` strongest
-    /// links ([`strongest_links`](crate::strongest_links); 0: every link). Default
-    /// [`DEFAULT_PLAN_NEIGHBOURS`].
-    pub plan_neighbours: usize,
-    /// ... and only links at least this fraction of the strongest link of one of their nodes
-    /// (in `[0, 1]`; default [`DEFAULT_PLAN_RELATIVE`]; 0: no such limit).
-    pub plan_relative: f64,
+    /// The cost-to-go field and the candidates use only the links that no chain of at most this
+    /// many stronger links bypasses ([`drivable_links`](crate::drivable_links)); 0: every link
+    /// above `plan_min_similarity` (the paper, with 0). Default [`DEFAULT_BYPASS_HOPS`].
+    pub plan_bypass_hops: usize,
 }
 
-/// Default of [`SubgoalParams::plan_relative`]. Along the office corridor a panorama links to the
-/// image 1 m away with `S ≈ 0.23` and to one 8 m away with `S ≈ 0.10`; `1/S` makes the far link
-/// cheaper than the eight near ones, so without this rule the field jumps down the corridor.
-pub const DEFAULT_PLAN_RELATIVE: f64 = 0.5;
-
-/// Default of [`SubgoalParams::plan_neighbours`]: the ring of grid neighbours of a map taken every
-/// metre, with a margin.
-pub const DEFAULT_PLAN_NEIGHBOURS: usize = 8;
+/// Default of [`SubgoalParams::plan_bypass_hops`] (and of the waypoint follower's): along the
+/// office corridor an image links to one 8 m away (`S ≈ 0.12`) about half as strongly as to its
+/// neighbour 1 m away (`S ≈ 0.22`), and `1/S` makes the far link cheaper than the eight near
+/// ones; a chain of a few stronger links joins the two ends and removes it.
+pub const DEFAULT_BYPASS_HOPS: usize = 6;
 
 /// Default of [`SubgoalParams::plan_min_similarity`]: twice the link threshold. In the simulated
 /// office, images 1 m apart score 0.3–0.5 and the links through doors up to 0.27, while the far
@@ -78,17 +72,14 @@ pub const DEFAULT_PLAN_MIN_SIMILARITY: f64 = 0.1;
 /// How [`SubgoalNavigator`] picks the subgoal among the candidates the view matches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Selection {
-    /// The navigation paper's rule: the lowest cost-to-go `D_j` (the default). In a dense map it
-    /// prefers weakly matching far nodes (a corridor seen end to end), whose relative poses have
-    /// little parallax and unreliable headings; [`SubgoalParams::plan_min_similarity`] keeps those
-    /// out.
-    #[default]
+    /// The navigation paper's rule: the lowest cost-to-go `D_j`. It takes any matching node with
+    /// a lower `D`, however weak the match: in the crate's synthetic room it steered at the goal
+    /// itself from 2.5 m away on a match of `S = 0.10`, whose headings swung by ±1.5 rad.
     CostToGo,
     /// The first hop of the cheapest path from the view itself: the lowest `1/S(view, j) + D_j`,
-    /// as if the view were a node of the map linked to its matches with the same `1/S` costs.
-    /// A far, weak match then costs what its weak link costs. Measured: no better than the
-    /// default once weak links are left out (office S2 → N2: 1.18 vs 1.29 × the shortest path;
-    /// in the crate's synthetic room it detours, up to 2.3 ×).
+    /// as if the view were a node of the map linked to its matches with the same `1/S` costs, so
+    /// a far, weak match costs what its weak link costs. The default.
+    #[default]
     ViaView,
 }
 
@@ -106,8 +97,7 @@ impl Default for SubgoalParams {
             lost_motion: Motion::STOP,
             selection: Selection::default(),
             plan_min_similarity: DEFAULT_PLAN_MIN_SIMILARITY,
-            plan_neighbours: DEFAULT_PLAN_NEIGHBOURS,
-            plan_relative: DEFAULT_PLAN_RELATIVE,
+            plan_bypass_hops: DEFAULT_BYPASS_HOPS,
         }
     }
 }
@@ -152,12 +142,6 @@ impl SubgoalParams {
                 self.plan_min_similarity
             )));
         }
-        if !(0.0..=1.0).contains(&self.plan_relative) {
-            return Err(Error::invalid(format!(
-                "subgoal params: plan_relative {} must be in [0, 1]",
-                self.plan_relative
-            )));
-        }
         if !self.lost_motion.is_valid() {
             return Err(Error::invalid(format!(
                 "subgoal params: lost_motion {:?} is not a valid motion",
@@ -172,21 +156,20 @@ impl SubgoalParams {
 ///
 /// Construction computes the cost-to-go `D_i` of every node to the goal (Dijkstra, edge cost
 /// `1/S`) on the planning graph: the map's links of similarity ≥
-/// [`plan_min_similarity`](SubgoalParams::plan_min_similarity) among the
-/// [`plan_neighbours`](SubgoalParams::plan_neighbours) strongest of one of their nodes and at
-/// least [`plan_relative`](SubgoalParams::plan_relative) of its strongest (all links with
-/// `0, 0, 0`: the paper). Each [`step`](Navigator::step):
+/// [`plan_min_similarity`](SubgoalParams::plan_min_similarity) that no short chain of stronger
+/// links bypasses ([`drivable_links`](crate::drivable_links); every link with `0, 0`: the paper). Each [`step`](Navigator::step):
 ///
 /// 1. The stored headings are rotated by the robot's turn since the last step (odometry, or the
 ///    commanded turn when `None`).
 /// 2. Localization: globally (best-similarity node over all nodes or the index shortlist) at the
 ///    start and after [`max_failed_headings`](SubgoalParams::max_failed_headings) consecutive
 ///    failed headings; otherwise the view is compared with the nodes within `hops` of the
-///    location and of the last subgoal in the planning graph (the map's strongest links,
-///    [`strongest_links`](crate::strongest_links)), plus the goal during the final approach, and
+///    location and of the last subgoal in the planning graph (the drivable links,
+///    [`drivable_links`](crate::drivable_links)), plus the goal during the final approach, and
 ///    the best match becomes the location.
-/// 3. Subgoal: among the candidates the view matches with a relative pose and a similarity of at
-///    least [`plan_min_similarity`](SubgoalParams::plan_min_similarity), the one with the lowest
+/// 3. Subgoal: among the candidates closer to the goal than the location (or the goal itself)
+///    that the view matches with a relative pose and a similarity of at least
+///    [`plan_min_similarity`](SubgoalParams::plan_min_similarity), the one with the lowest
 ///    cost-to-go ([`Selection::CostToGo`], the paper; ties: higher similarity, then lower index)
 ///    or the lowest `1/S + D` ([`Selection::ViaView`]). No such candidate: a failed heading.
 /// 4. The heading to the subgoal ([`ground_heading`](topomap_traits::RelativePose::ground_heading))
@@ -269,11 +252,10 @@ impl SubgoalNavigator {
                 map.len()
             )));
         }
-        let plan = strongest_links(
+        let plan = drivable_links(
             map.graph(),
-            params.plan_neighbours,
             params.plan_min_similarity,
-            params.plan_relative,
+            params.plan_bypass_hops,
         );
         let cost = dijkstra_cost_to_go(&plan, NodeIndex::new(goal), |e| {
             let s = *e.weight();
@@ -335,7 +317,14 @@ impl SubgoalNavigator {
         comps
             .iter()
             .filter(|c| {
-                c.matched
+                // Closer to the goal than the location (the paper's "neighbours closer to the
+                // goal"): steering at the image the robot stands on only circles it.
+                let closer = c.node == self.goal
+                    || self
+                        .location
+                        .is_none_or(|l| self.cost_of(c.node) < self.cost_of(l));
+                closer
+                    && c.matched
                     && c.heading.is_some()
                     && c.similarity > 0.0
                     && c.similarity >= self.params.plan_min_similarity

@@ -43,13 +43,10 @@ pub struct WaypointParams {
     /// paper). The hop count ignores how weak an edge is, and the relative pose over a weak,
     /// long edge is unreliable.
     pub min_route_similarity: f64,
-    /// ... that are among the `route_neighbours` strongest links of one of their nodes (0: no
-    /// rank limit; default [`DEFAULT_PLAN_NEIGHBOURS`](crate::DEFAULT_PLAN_NEIGHBOURS)) ...
-    pub route_neighbours: usize,
-    /// ... and at least `route_relative` times that node's strongest link (in `[0, 1]`; default
-    /// [`DEFAULT_PLAN_RELATIVE`](crate::DEFAULT_PLAN_RELATIVE)); see
-    /// [`strongest_links`](crate::strongest_links).
-    pub route_relative: f64,
+    /// ... that no chain of at most this many stronger links bypasses
+    /// ([`drivable_links`](crate::drivable_links); 0: every link above the threshold). Default
+    /// [`DEFAULT_BYPASS_HOPS`](crate::DEFAULT_BYPASS_HOPS).
+    pub route_bypass_hops: usize,
     /// The next waypoint counts as matched (the current one is reached) when the view's similarity
     /// to it exceeds the link threshold and `reach_fraction × S(current, next)`, the map edge's
     /// similarity (≥ 0; default 0: any match, the paper). At 1 the robot must see the next
@@ -71,8 +68,7 @@ impl Default for WaypointParams {
             max_turn: MAX_TURN_DEG.to_radians(),
             max_lost_steps: MAX_LOST_STEPS,
             min_route_similarity: crate::DEFAULT_PLAN_MIN_SIMILARITY,
-            route_neighbours: crate::DEFAULT_PLAN_NEIGHBOURS,
-            route_relative: crate::DEFAULT_PLAN_RELATIVE,
+            route_bypass_hops: crate::DEFAULT_BYPASS_HOPS,
             reach_fraction: 0.0,
             stop: StopRule::default(),
             lost_motion: Motion::STOP,
@@ -101,12 +97,6 @@ impl WaypointParams {
                     "waypoint params: {name} must be finite and > 0, got {v}"
                 )));
             }
-        }
-        if !(0.0..=1.0).contains(&self.route_relative) {
-            return Err(Error::invalid(format!(
-                "waypoint params: route_relative must be in [0, 1], got {}",
-                self.route_relative
-            )));
         }
         if !(self.min_route_similarity.is_finite() && self.min_route_similarity >= 0.0) {
             return Err(Error::invalid(format!(
@@ -235,11 +225,10 @@ impl WaypointFollower {
                 map.len()
             )));
         }
-        let route_graph = crate::strongest_links(
+        let route_graph = crate::drivable_links(
             map.graph(),
-            params.route_neighbours,
             params.min_route_similarity,
-            params.route_relative,
+            params.route_bypass_hops,
         );
         Ok(WaypointFollower {
             route_graph,

@@ -78,9 +78,13 @@ fn check_run(name: &str, run: &common::Run, goal: &Pose, start: &Pose) {
 /// only edges with S ≥ 0.3 (about 1.5 m of baseline here), and for the same reason a waypoint is
 /// reached only when the next one is seen as well as from the waypoint (`reach_fraction = 1`).
 fn waypoint_params() -> WaypointParams {
+    // This room's dense graph: routes over links of S ≥ 0.3 only, and no bypass pruning on top
+    // (with the default 6-hop pruning the follower ends 0.82 m from goal 1 here, tolerance 0.5 m;
+    // in the simulated office the pruning is what makes the corridor routes work).
     WaypointParams {
         min_route_similarity: 0.3,
         reach_fraction: 1.0,
+        route_bypass_hops: 0,
         ..WaypointParams::default()
     }
 }

@@ -294,12 +294,8 @@ fn field(map: &common::SurveyMap, spec: &str) {
     .expect("navigator");
     let c = nav.cost_to_go();
     let p = nav.params();
-    let plan = topomap_nav::strongest_links(
-        nav_map.graph(),
-        p.plan_neighbours,
-        p.plan_min_similarity,
-        p.plan_relative,
-    );
+    let plan =
+        topomap_nav::drivable_links(nav_map.graph(), p.plan_min_similarity, p.plan_bypass_hops);
     let n = map.node_near([v[2], v[3]]);
     println!(
         "node {n} at {:?}: cost-to-go {:.2}",
@@ -402,6 +398,35 @@ fn headings(map: &common::SurveyMap, spec: &str) {
         match est {
             Some(h) => {
                 let e = wrap_angle(h - truth);
+                if e.abs() > 0.1 && std::env::var("TOPOMAP_HEADINGS_VERBOSE").is_ok() {
+                    let five = topomap_graph::build::evaluate_pair(
+                        (0, &ia),
+                        (1, &ib),
+                        &topomap_brute::BruteForce::default(),
+                        &topomap_robust::verifier::five_point(),
+                        &Default::default(),
+                        None,
+                        errors.len() as u64,
+                    )
+                    .expect("pair");
+                    let v = rec.verification.as_ref().expect("verified");
+                    let h5 = five
+                        .verification
+                        .as_ref()
+                        .and_then(|v| v.model.as_ref())
+                        .and_then(|m| m.ground_heading());
+                    let yaw = v
+                        .model
+                        .as_ref()
+                        .and_then(|m| m.pose)
+                        .map(|p| p.ground_yaw());
+                    println!(
+                        "  gross: {a:?} → {b:?} ({d:.2} m): {} matches, {} inliers, heading {h:.3} vs {truth:.3}, yaw {yaw:?} vs {:.3}; five-point {h5:?}",
+                        rec.matches.len(),
+                        v.n_inliers(),
+                        wrap_angle(b.theta - a.theta)
+                    );
+                }
                 errors.push(e);
                 by_distance.push((d, e.abs()));
             }

@@ -664,9 +664,10 @@ impl World {
                         };
                     }
                 }
+                let shift = g.wall_offset.get(edge.index()).copied().unwrap_or(0.0);
                 let value = self.textures.get(g.wall).map_or(0.5, |tex| {
                     tex.sample(
-                        (u * tpm) as f32,
+                        ((u + shift) * tpm) as f32,
                         ((hw - z) * tpm) as f32,
                         lod(dist, tpm, cos),
                     )

@@ -197,6 +197,10 @@ pub(crate) struct RoomGeom {
     /// Per edge: indices into `World::posters`.
     pub(crate) posters: [Vec<usize>; 4],
     pub(crate) wall: usize,
+    /// Per edge: where along the wall texture (metres) the edge's wall coordinate 0 falls, so that
+    /// opposite walls of a room show different parts of its texture (with one offset the room
+    /// would look the same turned by 180° about its centre).
+    pub(crate) wall_offset: [f64; 4],
     pub(crate) floor: usize,
     pub(crate) ceiling: usize,
     pub(crate) light: f32,
@@ -549,14 +553,24 @@ impl World {
             .iter()
             .zip(openings)
             .zip(room_posters)
-            .map(|((room, openings), posters)| {
+            .enumerate()
+            .map(|(ri, ((room, openings), posters))| {
                 let si = style_index(room.style);
+                let span = crate::texture::WALL_TEXELS.0 as f64 / params.texels_per_metre;
+                let wall_offset = [0u64, 1, 2, 3].map(|e| {
+                    f64::from(crate::texture::unit_hash(hash3(
+                        plan.seed ^ 0x0FF5,
+                        ri as u64,
+                        e,
+                    ))) * span
+                });
                 RoomGeom {
                     min: room.min,
                     max: room.max,
                     openings,
                     posters,
                     wall: si,
+                    wall_offset,
                     floor: ns + si,
                     ceiling: 2 * ns + si,
                     light: room.light as f32,
