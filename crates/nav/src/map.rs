@@ -603,6 +603,64 @@ impl Approach {
 mod tests {
     use super::*;
 
+    /// A corridor of `n` images 1 m apart: neighbours S = 0.3, two apart 0.2, plus a far link
+    /// 0–(n−1) of `far` and a weak link 1–3 below the threshold.
+    fn corridor(n: usize, far: f64) -> UnGraph<u32, f64> {
+        let mut g = UnGraph::<u32, f64>::new_undirected();
+        let nodes: Vec<_> = (0..n as u32).map(|i| g.add_node(i)).collect();
+        for i in 0..n - 1 {
+            g.add_edge(nodes[i], nodes[i + 1], 0.3);
+        }
+        for i in 0..n - 2 {
+            g.add_edge(nodes[i], nodes[i + 2], 0.2);
+        }
+        g.add_edge(nodes[0], nodes[n - 1], far);
+        g
+    }
+
+    fn has(g: &UnGraph<u32, f64>, a: usize, b: usize) -> bool {
+        g.find_edge(NodeIndex::new(a), NodeIndex::new(b)).is_some()
+    }
+
+    #[test]
+    fn drivable_links_drop_far_links_bypassed_by_stronger_chains() {
+        let g = corridor(6, 0.12);
+        // 0–5 is bypassed by 0–1–2–3–4–5 (5 hops of 0.3) and by 0–2–4–5 (3 hops > 0.12).
+        let d = drivable_links(&g, 0.1, 3);
+        assert!(!has(&d, 0, 5));
+        // Two-apart links are bypassed by the two 0.3 links between them (relative neighbourhood).
+        assert!(!has(&d, 0, 2) && !has(&d, 3, 5));
+        for i in 0..5 {
+            assert!(has(&d, i, i + 1), "neighbour link {i}–{} kept", i + 1);
+        }
+        assert_eq!(d.node_count(), 6);
+        assert_eq!(petgraph::algo::connected_components(&d), 1);
+        // Fewer hops than the shortest stronger chain keep the far link: 0–2–4–5 needs 3.
+        let d2 = drivable_links(&g, 0.1, 2);
+        assert!(has(&d2, 0, 5) && !has(&d2, 0, 2));
+        // A far link stronger than every link of the chain is never bypassed.
+        assert!(has(&drivable_links(&corridor(6, 0.5), 0.1, 8), 0, 5));
+        // Below 2 hops only the threshold applies.
+        let t = drivable_links(&g, 0.25, 0);
+        assert_eq!(t.edge_count(), 5);
+        assert_eq!(drivable_links(&g, 0.0, 0).edge_count(), g.edge_count());
+    }
+
+    #[test]
+    fn drivable_links_keep_the_maximum_spanning_tree() {
+        // However deep the search, a connected graph stays connected.
+        for n in 3..9 {
+            for far in [0.05, 0.12, 0.25, 0.4] {
+                let d = drivable_links(&corridor(n, far), 0.0, 16);
+                assert_eq!(
+                    petgraph::algo::connected_components(&d),
+                    1,
+                    "n {n} far {far}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn comparison_seed_depends_on_every_input() {
         let s = comparison_seed(1, 2, 3);
