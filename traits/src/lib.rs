@@ -48,7 +48,7 @@ pub use features::{
 pub use graph::{
     ClusterCount, Clusterer, Clustering, GraphReducer, PairEvidence, Planner, Route, Similarity,
 };
-pub use nav::{Motion, NavStatus, NavStep, Navigator};
+pub use nav::{Motion, NavStatus, NavStep, Navigator, wrap_angle};
 pub use two_view::{
     BearingPairs, Correspondences, MinimalSolver, ModelKind, Outcome, PixelPairs, RelativePose,
     Space, TwoViewModel, Verification, Verifier,

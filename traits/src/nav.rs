@@ -6,6 +6,19 @@
 
 use crate::{FeatureSet, Result, Sift};
 
+/// Wraps an angle into `(−π, π]` radians; non-finite angles are returned unchanged.
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if !a.is_finite() {
+        return a;
+    }
+    let mut r = a.rem_euclid(TAU);
+    if r > PI {
+        r -= TAU;
+    }
+    r
+}
+
 /// A motion command (or an odometry reading) in the robot frame: first rotate in place by `turn`,
 /// then translate `distance` metres in the direction `direction` measured from the new forward
 /// axis. A differential-drive robot uses `direction = 0`; a holonomic one may move sideways.

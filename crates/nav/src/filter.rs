@@ -2,18 +2,7 @@
 
 use std::collections::VecDeque;
 
-/// Wraps an angle into `(−π, π]` (non-finite input is returned unchanged).
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    if !a.is_finite() {
-        return a;
-    }
-    let mut r = a.rem_euclid(TAU);
-    if r > PI {
-        r -= TAU;
-    }
-    r
-}
+pub use topomap_traits::wrap_angle;
 
 /// `x` limited to `[−limit, limit]` (`limit ≥ 0`; an infinite limit leaves `x` unchanged).
 pub fn clamp_abs(x: f64, limit: f64) -> f64 {

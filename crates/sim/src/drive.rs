@@ -125,8 +125,7 @@ pub fn scene_around(
     for comp in &params.companions {
         let [f, l] = comp.offset;
         let p = [pose.x + f * c - l * s, pose.y + f * s + l * c];
-        let mut person = Person::new(p, comp.seed);
-        person.position = p;
+        let person = Person::new(p, comp.seed);
         let need = person.radius + params.person_margin;
         let fits = p[0].is_finite()
             && p[1].is_finite()

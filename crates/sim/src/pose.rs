@@ -92,15 +92,7 @@ impl Pose2 {
     }
 }
 
-/// Wraps an angle into (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let mut r = a.rem_euclid(TAU);
-    if r > PI {
-        r -= TAU;
-    }
-    r
-}
+pub use topomap_traits::wrap_angle;
 
 #[cfg(test)]
 mod tests {

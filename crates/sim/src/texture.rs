@@ -345,17 +345,6 @@ fn tile_wh(width: usize, height: usize, f: impl Fn(f32, f32) -> f32 + Sync) -> V
         .collect()
 }
 
-#[allow(dead_code)]
-fn tile(size: usize, f: impl Fn(f32, f32) -> f32) -> Vec<f32> {
-    let mut out = Vec::with_capacity(size * size);
-    for y in 0..size {
-        for x in 0..size {
-            out.push(clamp01(f(x as f32 + 0.5, y as f32 + 0.5)));
-        }
-    }
-    out
-}
-
 // ---------------------------------------------------------------------------------------------
 // Surfaces
 // ---------------------------------------------------------------------------------------------
