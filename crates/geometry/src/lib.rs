@@ -27,6 +27,7 @@
 #![deny(missing_docs)]
 
 pub mod camera;
+pub mod camera_spec;
 pub mod eight_point;
 pub mod five_point;
 pub mod homography;

@@ -1,0 +1,180 @@
+//! How a map is built: the [`BuildConfig`] (stored in the map as JSON) and the run-time
+//! [`Pipeline`] of components it names.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+use topomap_brute::BruteForce;
+use topomap_features::sift::{SiftExtractor, SiftParams};
+use topomap_geometry::camera_spec::CameraSpec;
+use topomap_graph::similarity::similarity_by_name;
+use topomap_kdtree::{KdTreeMatcher, KdTreeParams};
+use topomap_traits::{Error, ErrorKind, MatchParams, Matcher, Result, Similarity, Verifier};
+
+/// Registry names of the matchers.
+pub const MATCHER_NAMES: [&str; 2] = ["brute", "kdtree"];
+/// Registry names of the image indexes.
+pub const INDEX_NAMES: [&str; 3] = ["vocabtree", "kdtree", "exhaustive"];
+/// Meta key under which a store keeps the JSON of its [`BuildConfig`].
+pub const CONFIG_KEY: &str = "build_config";
+
+/// Everything that decides how a map is built, by registry name (stored in the map, so that
+/// localization and online additions use the same components).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BuildConfig {
+    /// Default camera spec for the images (see [`CameraSpec`]).
+    pub camera: String,
+    /// Verifier registry name ([`topomap_robust::VERIFIER_NAMES`]).
+    pub verifier: String,
+    /// Matcher registry name ([`MATCHER_NAMES`]).
+    pub matcher: String,
+    /// Image index registry name ([`INDEX_NAMES`]).
+    pub index: String,
+    /// Similarity registry name ([`topomap_graph::similarity::SIMILARITY_NAMES`]).
+    pub similarity: String,
+    /// Shortlist length per image (0: all pairs in batch builds).
+    pub candidates: usize,
+    /// Lowe's ratio of the descriptor matching.
+    pub ratio: f32,
+    /// Seed of every random choice (vocabulary, verification).
+    pub seed: u64,
+    /// Online (sequence) build instead of batch.
+    pub online: bool,
+    /// Vocabulary tree branching factor.
+    pub vocab_branching: u32,
+    /// Vocabulary tree depth.
+    pub vocab_depth: u32,
+    /// σ_global of the map in pixels (estimated in batch builds when the measure needs it).
+    pub sigma_global: Option<f64>,
+}
+
+impl Default for BuildConfig {
+    /// Panoramas (`cylindrical:f=163`), planar 4-point verifier, brute-force matching, vocabulary
+    /// tree shortlist of 12, inlier-ratio similarity (the navigation paper's), ratio 0.8, seed 0.
+    fn default() -> Self {
+        BuildConfig {
+            camera: "cylindrical:f=163".into(),
+            verifier: "planar".into(),
+            matcher: "brute".into(),
+            index: "vocabtree".into(),
+            similarity: "inlier-ratio".into(),
+            candidates: 12,
+            ratio: topomap_traits::DEFAULT_RATIO,
+            seed: 0,
+            online: false,
+            vocab_branching: 10,
+            vocab_depth: 4,
+            sigma_global: None,
+        }
+    }
+}
+
+impl BuildConfig {
+    /// Checks every name and value. Errors ([`ErrorKind::InvalidParameter`]) name the bad field and
+    /// list the known names.
+    pub fn check(&self) -> Result<()> {
+        self.camera_spec()?;
+        Pipeline::new(self).map(|_| ())
+    }
+
+    /// The parsed default camera spec.
+    pub fn camera_spec(&self) -> Result<CameraSpec> {
+        self.camera
+            .parse::<CameraSpec>()
+            .map_err(|e| Error::new(ErrorKind::InvalidParameter, e.to_string()))
+    }
+
+    /// The match parameters (ratio, no mutual check).
+    pub fn match_params(&self) -> MatchParams {
+        MatchParams {
+            ratio: self.ratio,
+            ..MatchParams::default()
+        }
+    }
+
+    /// JSON text of the config.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Parses the JSON of [`BuildConfig::to_json`]. Errors: [`ErrorKind::CorruptData`].
+    pub fn from_json(text: &str) -> Result<BuildConfig> {
+        serde_json::from_str(text).map_err(|e| {
+            Error::new(
+                ErrorKind::CorruptData,
+                format!("stored build config is not valid: {e}"),
+            )
+        })
+    }
+}
+
+/// The components a [`BuildConfig`] names, ready to run.
+#[derive(Clone)]
+pub struct Pipeline {
+    /// SIFT extractor (default parameters).
+    pub extractor: Arc<SiftExtractor>,
+    /// Descriptor matcher.
+    pub matcher: Arc<dyn Matcher>,
+    /// Geometric verifier.
+    pub verifier: Arc<dyn Verifier>,
+    /// Similarity measure.
+    pub similarity: Arc<dyn Similarity>,
+}
+
+impl std::fmt::Debug for Pipeline {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pipeline")
+            .field("matcher", &self.matcher.name())
+            .field("verifier", &self.verifier.name())
+            .field("similarity", &self.similarity.name())
+            .finish()
+    }
+}
+
+impl Pipeline {
+    /// The components of `config`. Errors ([`ErrorKind::InvalidParameter`]): unknown names, a
+    /// ratio outside `(0, 1]`, an index name outside [`INDEX_NAMES`].
+    pub fn new(config: &BuildConfig) -> Result<Pipeline> {
+        let invalid = |m: String| Error::new(ErrorKind::InvalidParameter, m);
+        if !(config.ratio > 0.0 && config.ratio <= 1.0) {
+            return Err(invalid(format!(
+                "ratio must be in (0, 1], got {}",
+                config.ratio
+            )));
+        }
+        if !INDEX_NAMES.contains(&config.index.as_str()) {
+            return Err(invalid(format!(
+                "unknown index {:?}; known: {INDEX_NAMES:?}",
+                config.index
+            )));
+        }
+        let matcher: Arc<dyn Matcher> = match config.matcher.as_str() {
+            "brute" => Arc::new(BruteForce::default()),
+            "kdtree" => Arc::new(KdTreeMatcher::new(KdTreeParams::default())?),
+            other => {
+                return Err(invalid(format!(
+                    "unknown matcher {other:?}; known: {MATCHER_NAMES:?}"
+                )));
+            }
+        };
+        let verifier: Arc<dyn Verifier> = topomap_robust::verifier_by_name(&config.verifier)
+            .map_err(|e| {
+                invalid(format!(
+                    "{e}; known: {:?}",
+                    topomap_robust::VERIFIER_NAMES
+                ))
+            })?
+            .into();
+        let similarity: Arc<dyn Similarity> = similarity_by_name(&config.similarity)
+            .map_err(|e| invalid(e.message().to_string()))?
+            .into();
+        Ok(Pipeline {
+            extractor: Arc::new(SiftExtractor::new(SiftParams::default())?),
+            matcher,
+            verifier,
+            similarity,
+        })
+    }
+}
+

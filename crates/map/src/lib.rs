@@ -1,0 +1,43 @@
+//! # topomap-map
+//!
+//! The map store, batch and online map building, global localization and the seed papers'
+//! evaluations.
+//!
+//! - [`store`]: the [`MapStore`](store::MapStore) trait and what a map holds;
+//!   [`sqlite`]: the SQLite file backend (WAL mode, one transaction per insertion, schema
+//!   versions with migrations).
+//! - [`config`]: the [`BuildConfig`](config::BuildConfig) stored in every map and the
+//!   [`Pipeline`](config::Pipeline) of components it names.
+//! - [`build`]: batch building from an unordered image collection; [`online`]: the
+//!   image-collections paper's online builder for sequences.
+//! - [`map`]: a map loaded for queries (features, cameras, graph, image index);
+//!   [`localize`]: global localization of a new image; [`evaluate`]: leave-one-out localization
+//!   against a CDS, leave-one-out cluster vote, and ground-truth statistics.
+//!
+//! **Conventions.** Node ids are dense `u32` in insertion order. Edges are stored once with
+//! `a < b`; their relative pose maps `a`'s camera frame to `b`'s (`x_b = R x_a + t`, camera frame
+//! x right, y down, z forward, unit `t`). Positions in truth files are metres in a world frame
+//! (x east, y north), headings radians counter-clockwise from +x.
+#![deny(missing_docs)]
+
+pub mod build;
+pub mod config;
+pub mod evaluate;
+pub mod index;
+pub mod localize;
+pub mod map;
+pub mod online;
+pub mod progress;
+pub mod sqlite;
+pub mod store;
+
+pub use config::{BuildConfig, Pipeline};
+pub use map::Map;
+pub use sqlite::SqliteStore;
+pub use store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId};
+
+/// The error for not-yet-built parts (removed once every module is filled in).
+#[allow(dead_code)]
+pub(crate) fn todo_err(what: &str) -> topomap_traits::Error {
+    topomap_traits::Error::new(topomap_traits::ErrorKind::Unsupported, format!("{what}: not built yet"))
+}

@@ -1,0 +1,137 @@
+//! The map store: what a map holds and the [`MapStore`] trait every storage backend implements.
+//!
+//! A map holds, in one file (the SQLite default, [`crate::sqlite::SqliteStore`]):
+//! - **images** — node id (dense, `0, 1, 2, …` in insertion order; never reused), name (unique;
+//!   for folder builds the file name), camera spec ([`CameraSpec`](topomap_geometry::camera_spec::CameraSpec)
+//!   text), image size and the SIFT feature set (a [`topomap_features::serialize`] blob);
+//! - **edges** — similarity, tentative matches, inliers, verification outcome and relative pose,
+//!   stored once per unordered pair with `a < b` and the pose mapping `a`'s camera frame to `b`'s;
+//! - **places** (named labelings, e.g. the clusters of a normalized cut), **reductions** (named
+//!   kept sets, e.g. a CDS), **blobs** (the image index, the vocabulary) and **meta** (the
+//!   [`BuildConfig`](crate::config::BuildConfig) the map was built with, as JSON, and other keys).
+//!
+//! Every mutating call is one transaction: after a crash the map is as it was after the last
+//! completed call.
+
+use topomap_traits::{FeatureSet, Outcome, RelativePose, Result};
+
+/// A node of the map: the index of an image in insertion order.
+pub type NodeId = u32;
+
+/// The schema version this build writes and reads. Older files are migrated on open; newer ones
+/// are refused with [`ErrorKind::Unsupported`](topomap_traits::ErrorKind::Unsupported).
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// An image of the map, without its features.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ImageRecord {
+    /// Node id.
+    pub id: NodeId,
+    /// Unique name (the file name for folder builds).
+    pub name: String,
+    /// Camera spec text (parses as a `CameraSpec`).
+    pub camera: String,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Number of features.
+    pub n_features: u32,
+}
+
+/// An image to add: everything of an [`ImageRecord`] but the id, and the features.
+#[derive(Debug, Clone, Copy)]
+pub struct NewImage<'a> {
+    /// Unique name.
+    pub name: &'a str,
+    /// Camera spec text.
+    pub camera: &'a str,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// The SIFT features.
+    pub features: &'a FeatureSet,
+}
+
+/// How an edge came to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EdgeKind {
+    /// A verified (or scored) image pair.
+    Pair,
+    /// The online builder's link between consecutive frames whose pair did not verify: the robot
+    /// drove from one to the other, so they are connected, but no geometry relates them.
+    Sequence,
+}
+
+/// An edge of the map (`a < b`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeRecord {
+    /// Lower node id.
+    pub a: NodeId,
+    /// Higher node id.
+    pub b: NodeId,
+    /// Similarity `S ≥ 0` under the map's measure (0 only for [`EdgeKind::Sequence`] links).
+    pub similarity: f64,
+    /// Tentative (ratio-test) matches.
+    pub tentative: u32,
+    /// Verified inliers.
+    pub inliers: u32,
+    /// How the verification ended (`None`: not verified).
+    pub outcome: Option<Outcome>,
+    /// Relative pose from `a`'s camera frame to `b`'s (`x_b = R x_a + t`, unit `t`), if any.
+    pub pose: Option<RelativePose>,
+    /// Pair or sequence link.
+    pub kind: EdgeKind,
+}
+
+/// Storage of a map. Implementations: [`crate::sqlite::SqliteStore`] (a file, or in memory).
+///
+/// Ids: a new image gets id [`MapStore::image_count`] (ids are dense and never reused), so links
+/// given with it may name that id. Errors carry a kind: `NotFound` for an unknown id or name,
+/// `InvalidParameter` for a duplicate name or a link to a missing node, `CorruptData` for a file
+/// that is not a map or holds undecodable data, `Unsupported` for a newer schema, `Io` for
+/// storage failures. A failed call changes nothing.
+pub trait MapStore: Send {
+    /// Short name of the backend (`"sqlite"`).
+    fn backend(&self) -> &str;
+    /// Schema version of the open map.
+    fn schema_version(&self) -> Result<u32>;
+
+    /// Adds an image and the `links` that touch it (the new id is the current
+    /// [`image_count`](MapStore::image_count)), in one transaction; returns the new id.
+    fn add_image(&mut self, image: &NewImage<'_>, links: &[EdgeRecord]) -> Result<NodeId>;
+    /// Adds images in one transaction (batch builds); returns their ids in order.
+    fn add_images(&mut self, images: &[NewImage<'_>]) -> Result<Vec<NodeId>>;
+    /// Inserts or replaces edges (keyed by `(a, b)`), in one transaction.
+    fn put_edges(&mut self, edges: &[EdgeRecord]) -> Result<()>;
+
+    /// Number of images.
+    fn image_count(&self) -> Result<usize>;
+    /// All images, by id.
+    fn images(&self) -> Result<Vec<ImageRecord>>;
+    /// The image called `name`, if any.
+    fn image_by_name(&self, name: &str) -> Result<Option<ImageRecord>>;
+    /// The features of image `id`.
+    fn features(&self, id: NodeId) -> Result<FeatureSet>;
+    /// All edges, sorted by `(a, b)`.
+    fn edges(&self) -> Result<Vec<EdgeRecord>>;
+
+    /// Replaces the labeling called `name` (one label per listed node).
+    fn set_places(&mut self, name: &str, labels: &[(NodeId, u32)]) -> Result<()>;
+    /// The labeling called `name`, sorted by node, if stored.
+    fn places(&self, name: &str) -> Result<Option<Vec<(NodeId, u32)>>>;
+    /// Replaces the kept set called `name`.
+    fn set_reduction(&mut self, name: &str, kept: &[NodeId]) -> Result<()>;
+    /// The kept set called `name`, ascending, if stored.
+    fn reduction(&self, name: &str) -> Result<Option<Vec<NodeId>>>;
+
+    /// Stores a named binary blob (the image index, the vocabulary), replacing any old one.
+    fn put_blob(&mut self, name: &str, bytes: &[u8]) -> Result<()>;
+    /// The blob called `name`, if stored.
+    fn blob(&self, name: &str) -> Result<Option<Vec<u8>>>;
+    /// Sets a text value (e.g. `"build_config"`, JSON).
+    fn set_meta(&mut self, key: &str, value: &str) -> Result<()>;
+    /// The text value of `key`, if set.
+    fn meta(&self, key: &str) -> Result<Option<String>>;
+}
