@@ -321,6 +321,24 @@ pub trait ImageIndex<D: Descriptor = Sift>: Send + Sync {
     fn remove(&self, id: ImageId) -> Result<bool>;
     /// The `k` best stored images for `features`.
     fn query(&self, features: &FeatureSet<D>, k: usize) -> Result<Vec<Candidate>>;
+    /// The `k` best stored images other than `exclude`, as if `exclude` were not stored — what a
+    /// map build asks for each of its own images, and a leave-one-out test for the left-out one.
+    ///
+    /// The default queries `k + 1` and drops `exclude`, which is exact for indexes that score each
+    /// stored image on its own (inverted files, exhaustive scoring). Indexes that vote with the
+    /// nearest stored descriptor must override it: a stored copy of the query takes every vote
+    /// (distance 0), so the other images would get none.
+    fn query_excluding(
+        &self,
+        features: &FeatureSet<D>,
+        k: usize,
+        exclude: ImageId,
+    ) -> Result<Vec<Candidate>> {
+        let mut found = self.query(features, k.saturating_add(1))?;
+        found.retain(|c| c.image != exclude);
+        found.truncate(k);
+        Ok(found)
+    }
     /// Number of stored images.
     fn len(&self) -> usize;
     /// Whether no image is stored.

@@ -156,6 +156,79 @@ impl std::fmt::Debug for KdTreeIndex {
 }
 
 impl KdTreeIndex {
+    /// The query of [`ImageIndex::query`], skipping the descriptors of `exclude`.
+    fn query_impl(
+        &self,
+        features: &FeatureSet<Sift>,
+        k: usize,
+        exclude: Option<ImageId>,
+    ) -> Result<Vec<Candidate>> {
+        if k == 0 || features.is_empty() {
+            return Ok(Vec::new());
+        }
+        let projected: Vec<[f32; MAX_DIMS]> = features
+            .descriptors()
+            .par_iter()
+            .map(|d| self.project(d))
+            .collect();
+        let g = self.read()?;
+        if g.images.is_empty() {
+            return Ok(Vec::new());
+        }
+        let kk = NonZeroUsize::new(self.params.candidates).unwrap_or(NonZeroUsize::MIN);
+        let r2 = self.params.ratio * self.params.ratio;
+        let votes: Vec<Option<(ImageId, u32)>> = features
+            .descriptors()
+            .par_iter()
+            .zip(projected.par_iter())
+            .map_init(Vec::new, |cands, (d, p)| {
+                cands.clear();
+                g.tree.nearest(p, kk, cands);
+                cands.extend_from_slice(&g.overflow);
+                let mut scored: Vec<(u32, u32)> = cands
+                    .iter()
+                    .filter_map(|&s| {
+                        let slot = g.slots.get(s as usize)?;
+                        (slot.alive && Some(slot.image) != exclude)
+                            .then(|| (dist_sq_u8(&d.0, &slot.desc.0), s))
+                    })
+                    .collect();
+                scored.sort_unstable();
+                scored.dedup();
+                let (d1, s1) = *scored.first()?;
+                let best = g.slots.get(s1 as usize)?;
+                let other = scored.iter().find(|(_, s)| {
+                    g.slots
+                        .get(*s as usize)
+                        .is_some_and(|x| x.image != best.image)
+                });
+                let pass = match other {
+                    Some(&(d2, _)) => (d1 as f32) < r2 * d2 as f32,
+                    None => true,
+                };
+                pass.then_some((best.image, best.feature))
+            })
+            .collect();
+        drop(g);
+        let mut per: HashMap<ImageId, Vec<(u32, u32)>> = HashMap::new();
+        for (q, v) in votes.iter().enumerate() {
+            if let Some((img, f)) = v {
+                per.entry(*img).or_default().push((q as u32, *f));
+            }
+        }
+        let mut out: Vec<Candidate> = per
+            .into_iter()
+            .map(|(image, correspondences)| Candidate {
+                image,
+                score: correspondences.len() as f32,
+                correspondences,
+            })
+            .collect();
+        out.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.image.cmp(&b.image)));
+        out.truncate(k);
+        Ok(out)
+    }
+
     /// An empty index with `params` and the fixed projection `basis` (from [`Pca::fit`] on a
     /// representative sample).
     ///
@@ -280,70 +353,20 @@ impl ImageIndex<Sift> for KdTreeIndex {
 
     /// Errors: none beyond a poisoned lock; an empty query or index gives an empty result.
     fn query(&self, features: &FeatureSet<Sift>, k: usize) -> Result<Vec<Candidate>> {
-        if k == 0 || features.is_empty() {
-            return Ok(Vec::new());
-        }
-        let projected: Vec<[f32; MAX_DIMS]> = features
-            .descriptors()
-            .par_iter()
-            .map(|d| self.project(d))
-            .collect();
-        let g = self.read()?;
-        if g.images.is_empty() {
-            return Ok(Vec::new());
-        }
-        let kk = NonZeroUsize::new(self.params.candidates).unwrap_or(NonZeroUsize::MIN);
-        let r2 = self.params.ratio * self.params.ratio;
-        let votes: Vec<Option<(ImageId, u32)>> = features
-            .descriptors()
-            .par_iter()
-            .zip(projected.par_iter())
-            .map_init(Vec::new, |cands, (d, p)| {
-                cands.clear();
-                g.tree.nearest(p, kk, cands);
-                cands.extend_from_slice(&g.overflow);
-                let mut scored: Vec<(u32, u32)> = cands
-                    .iter()
-                    .filter_map(|&s| {
-                        let slot = g.slots.get(s as usize)?;
-                        slot.alive.then(|| (dist_sq_u8(&d.0, &slot.desc.0), s))
-                    })
-                    .collect();
-                scored.sort_unstable();
-                scored.dedup();
-                let (d1, s1) = *scored.first()?;
-                let best = g.slots.get(s1 as usize)?;
-                let other = scored.iter().find(|(_, s)| {
-                    g.slots
-                        .get(*s as usize)
-                        .is_some_and(|x| x.image != best.image)
-                });
-                let pass = match other {
-                    Some(&(d2, _)) => (d1 as f32) < r2 * d2 as f32,
-                    None => true,
-                };
-                pass.then_some((best.image, best.feature))
-            })
-            .collect();
-        drop(g);
-        let mut per: HashMap<ImageId, Vec<(u32, u32)>> = HashMap::new();
-        for (q, v) in votes.iter().enumerate() {
-            if let Some((img, f)) = v {
-                per.entry(*img).or_default().push((q as u32, *f));
-            }
-        }
-        let mut out: Vec<Candidate> = per
-            .into_iter()
-            .map(|(image, correspondences)| Candidate {
-                image,
-                score: correspondences.len() as f32,
-                correspondences,
-            })
-            .collect();
-        out.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.image.cmp(&b.image)));
-        out.truncate(k);
-        Ok(out)
+        self.query_impl(features, k, None)
     }
+
+    /// Votes as if `exclude` were not stored: its descriptors are skipped before the ratio test,
+    /// so a stored image queried with its own features votes for its neighbours.
+    fn query_excluding(
+        &self,
+        features: &FeatureSet<Sift>,
+        k: usize,
+        exclude: ImageId,
+    ) -> Result<Vec<Candidate>> {
+        self.query_impl(features, k, Some(exclude))
+    }
+
 
     fn len(&self) -> usize {
         self.read().map_or(0, |g| g.images.len())
@@ -486,6 +509,24 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    #[test]
+    fn query_excluding_a_stored_image_finds_its_neighbours() {
+        // Image 1 is a perturbed copy of image 0; with 0 stored, a plain query of 0 gives every vote
+        // to 0 itself (distance 0), so only the excluding query can find 1.
+        let mut imgs = images(6);
+        imgs[1] = fs(perturbed(imgs[0].descriptors(), 6.0, 3));
+        let idx = index_for(&imgs, 16);
+        for (i, f) in imgs.iter().enumerate() {
+            idx.insert(i as u64, f).unwrap();
+        }
+        let plain = idx.query(&imgs[0], 3).unwrap();
+        assert_eq!(plain[0].image, 0);
+        let without = idx.query_excluding(&imgs[0], 3, 0).unwrap();
+        assert!(without.iter().all(|c| c.image != 0));
+        assert_eq!(without[0].image, 1, "{without:?}");
+        assert!(without[0].score > plain.get(1).map_or(0.0, |c| c.score));
     }
 
     #[test]

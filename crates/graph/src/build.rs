@@ -99,7 +99,8 @@ impl<D: Descriptor> std::fmt::Debug for ImageInput<'_, D> {
 pub enum CandidatePairs<'a, D: Descriptor = Sift> {
     /// Every pair: `n(n−1)/2` evaluations.
     All,
-    /// For every image, the `k` best other images of `index`, which must hold image `i` under
+    /// For every image, the `k` best other images of `index`
+    /// ([`ImageIndex::query_excluding`] the image itself), which must hold image `i` under
     /// [`ImageId`](topomap_traits::ImageId) `i` for every input image (see [`fill_index`]).
     /// The candidate set is symmetrized.
     Shortlist {
@@ -375,9 +376,10 @@ pub fn candidate_pairs<D: Descriptor>(
             }
             let lists: Vec<Result<Vec<u64>>> = images
                 .par_iter()
-                .map(|im| {
+                .enumerate()
+                .map(|(i, im)| {
                     Ok(index
-                        .query(im.features, k.saturating_add(1))?
+                        .query_excluding(im.features, *k, i as u64)?
                         .into_iter()
                         .map(|c| c.image)
                         .collect())

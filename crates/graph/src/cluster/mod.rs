@@ -255,6 +255,47 @@ pub fn assign_by_vote(labels: &[u32], links: &[(usize, f64)]) -> Option<u32> {
     best.map(|b| b.0)
 }
 
+/// The adjusted Rand index (Hubert & Arabie 1985) of two labellings of the same nodes: 1 for
+/// identical partitions (whatever the label names), ≈ 0 in expectation for independent random
+/// ones, negative when worse than chance; two partitions that are both all-in-one (or both all
+/// singletons) score 1. Used to compare clusters with ground-truth rooms.
+///
+/// Errors: labellings of different lengths ([`InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)).
+///
+/// ```
+/// use topomap_graph::cluster::adjusted_rand_index;
+/// assert_eq!(adjusted_rand_index(&[0, 0, 1, 1], &[5, 5, 2, 2]).unwrap(), 1.0);
+/// assert!(adjusted_rand_index(&[0, 0, 1, 1], &[0, 1, 0, 1]).unwrap() < 0.0);
+/// assert!(adjusted_rand_index(&[0, 1], &[0]).is_err());
+/// ```
+pub fn adjusted_rand_index(a: &[u32], b: &[u32]) -> Result<f64> {
+    if a.len() != b.len() {
+        return Err(Error::invalid(format!(
+            "adjusted_rand_index: labellings of {} and {} nodes",
+            a.len(),
+            b.len()
+        )));
+    }
+    let n = a.len();
+    if n < 2 {
+        return Ok(1.0);
+    }
+    let c2 = |x: usize| (x * x.saturating_sub(1) / 2) as f64;
+    // Sum of C(count, 2) over the runs of equal values of a sorted list.
+    fn runs<T: Ord + Copy>(mut v: Vec<T>, c2: impl Fn(usize) -> f64) -> f64 {
+        v.sort_unstable();
+        v.chunk_by(|x, y| x == y).map(|r| c2(r.len())).sum()
+    }
+    let sum_ij = runs(a.iter().copied().zip(b.iter().copied()).collect(), c2);
+    let (sa, sb) = (runs(a.to_vec(), c2), runs(b.to_vec(), c2));
+    let expected = sa * sb / c2(n);
+    let max = 0.5 * (sa + sb);
+    if (max - expected).abs() < 1e-12 {
+        return Ok(1.0);
+    }
+    Ok((sum_ij - expected) / (max - expected))
+}
+
 /// Normalized-cut clustering of `graph` with edge similarity `weight(e)` (see the module docs for
 /// conventions, the two modes and the automatic `k`).
 ///
