@@ -309,17 +309,10 @@ fn run(args: &Args) -> Result<()> {
         .map(|f| ImageInput::with_camera(f, &camera))
         .collect();
     fill_index(&*index, &images)?;
-    // The kd-tree index votes with the nearest stored descriptor, so a stored image's own
-    // descriptors win every vote: it shortlists stored images for a new image, but among the
-    // stored images it only ever finds the image itself. Its map is built on all pairs.
-    let candidates = if args.index == "kdtree" {
-        println!("note: the kdtree index cannot shortlist its own images; the map uses all pairs");
-        CandidatePairs::All
-    } else {
-        CandidatePairs::Shortlist {
-            index: &*index,
-            k: args.candidates,
-        }
+    // Each image's shortlist leaves the image itself out (`ImageIndex::query_excluding`).
+    let candidates = CandidatePairs::Shortlist {
+        index: &*index,
+        k: args.candidates,
     };
     let graph = build_appearance_graph_with(
         &images,

@@ -1,95 +1,1473 @@
 //! The SQLite map store (rusqlite, bundled SQLite, WAL mode).
-#![allow(unused_variables)]
+//!
+//! # File format
+//!
+//! One SQLite database file, identified by `PRAGMA application_id` = [`APPLICATION_ID`]
+//! (`b"TMAP"`) and `PRAGMA user_version` = the schema version ([`SCHEMA_VERSION`]).
+//!
+//! Schema version 1 (the first schema):
+//!
+//! | table            | columns                                                                       |
+//! |------------------|-------------------------------------------------------------------------------|
+//! | `meta`           | `key TEXT PK, value TEXT`                                                     |
+//! | `images`         | `id INTEGER PK, name TEXT UNIQUE, camera TEXT, width, height, n_features, features BLOB` |
+//! | `edges`          | `a, b` (PK, `CHECK(a < b)`, foreign keys to `images`), `similarity REAL, tentative, inliers, outcome TEXT NULL, pose BLOB NULL, kind TEXT` |
+//! | `place_sets`     | `name TEXT PK` (a labeling exists even when it labels no node)               |
+//! | `places`         | `name` (→ `place_sets`), `node` (→ `images`), `label`; PK `(name, node)`      |
+//! | `reduction_sets` | `name TEXT PK`                                                                |
+//! | `reductions`     | `name` (→ `reduction_sets`), `node` (→ `images`); PK `(name, node)`           |
+//! | `blobs`          | `name TEXT PK, data BLOB`                                                     |
+//!
+//! Version 2 adds the index `edges_b ON edges(b)`, so that the edges of a node
+//! ([`SqliteStore::neighbours`]) are found in `O(log E + degree)` from either end.
+//!
+//! - `features` is a [`topomap_features::serialize`] blob (versioned, CRC-checked).
+//! - `outcome` is `verified`, `planar`, `pure_rotation`, `too_few_inliers`, `degenerate` or NULL;
+//!   `kind` is `pair` or `sequence`.
+//! - `pose` is 96 bytes: the rotation matrix row-major (9 × f64) then the translation (3 × f64),
+//!   little-endian IEEE-754 — an exact round trip.
+//!
+//! # Migrations
+//!
+//! `MIGRATIONS[i]` upgrades version `i` to `i + 1` (step 0 creates the first schema). A new file
+//! applies them all; an older file is migrated when opened read-write, all steps in one
+//! transaction; a file from a newer schema is refused with `Unsupported` and left untouched.
+//!
+//! # Durability and concurrency
+//!
+//! WAL journal, `synchronous=NORMAL` (a killed process loses nothing that was committed; a power
+//! loss may lose the last transactions, never consistency), foreign keys on, and a busy timeout
+//! ([`BUSY_TIMEOUT`]) so that readers and a writer in other connections or processes wait instead
+//! of failing. Every mutating call is one `BEGIN IMMEDIATE` transaction, validated before anything
+//! is written: a failed call leaves the file exactly as it was.
+//!
+//! # Errors
+//!
+//! Every message names the file (`:memory:` for in-memory maps) and the image or edge at fault.
+//! Not an SQLite file, an SQLite file that is not a topomap map, a truncated or damaged file, an
+//! undecodable feature blob → `CorruptData`; a missing file for [`SqliteStore::open`] → `NotFound`;
+//! [`SqliteStore::create`] on an existing path → `InvalidParameter`; a newer schema →
+//! `Unsupported`; a mutating call on a read-only store → `Unsupported`; SQLite I/O → `Io`.
+//! A file that failed to open is never written to, repaired or rebuilt.
+//!
+//! ```
+//! use topomap_map::{EdgeKind, EdgeRecord, MapStore, NewImage, SqliteStore};
+//! use topomap_traits::FeatureSet;
+//!
+//! let mut store = SqliteStore::in_memory()?;
+//! let empty = FeatureSet::new(Vec::new(), Vec::new())?;
+//! let image = |name| NewImage { name, camera: "equirect", width: 64, height: 32, features: &empty };
+//! let ids = store.add_images(&[image("a.png"), image("b.png")])?;
+//! assert_eq!(ids, vec![0, 1]);
+//! let link = EdgeRecord {
+//!     a: 1, b: 2, similarity: 0.0, tentative: 0, inliers: 0,
+//!     outcome: None, pose: None, kind: EdgeKind::Sequence,
+//! };
+//! assert_eq!(store.add_image(&image("c.png"), &[link.clone()])?, 2);
+//! assert_eq!(store.edges()?, vec![link]);
+//! # Ok::<(), topomap_traits::Error>(())
+//! ```
 
+use std::collections::HashSet;
+use std::fmt;
 use std::path::Path;
+use std::time::Duration;
 
-use topomap_traits::{FeatureSet, Result};
+use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+use rusqlite::config::DbConfig;
+use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
+use topomap_features::serialize;
+use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Outcome, RelativePose, Result};
 
-use crate::store::{EdgeRecord, ImageRecord, MapStore, NewImage, NodeId};
-use crate::todo_err;
+use crate::store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId, SCHEMA_VERSION};
+
+/// The `PRAGMA application_id` of every topomap map file: the bytes `b"TMAP"` as a big-endian
+/// 32-bit integer.
+pub const APPLICATION_ID: i32 = i32::from_be_bytes(*b"TMAP");
+
+/// How long a connection waits for a lock held by another connection before it fails with `Io`.
+pub const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Size of an encoded relative pose: 12 little-endian `f64`.
+const POSE_BYTES: usize = 96;
+
+/// The oldest schema version a read-only store can query without migrating it (every later step
+/// only adds indexes).
+const OLDEST_READABLE: u32 = 1;
+
+/// `MIGRATIONS[i]` upgrades schema version `i` to `i + 1`; its length is [`SCHEMA_VERSION`].
+const MIGRATIONS: &[&str] = &[
+    // 0 → 1: the first schema.
+    "CREATE TABLE meta (
+        key   TEXT PRIMARY KEY NOT NULL,
+        value TEXT NOT NULL
+    );
+    CREATE TABLE images (
+        id         INTEGER PRIMARY KEY,
+        name       TEXT NOT NULL UNIQUE,
+        camera     TEXT NOT NULL,
+        width      INTEGER NOT NULL CHECK (width >= 0),
+        height     INTEGER NOT NULL CHECK (height >= 0),
+        n_features INTEGER NOT NULL CHECK (n_features >= 0),
+        features   BLOB NOT NULL
+    );
+    CREATE TABLE edges (
+        a          INTEGER NOT NULL REFERENCES images(id),
+        b          INTEGER NOT NULL REFERENCES images(id),
+        similarity REAL NOT NULL,
+        tentative  INTEGER NOT NULL CHECK (tentative >= 0),
+        inliers    INTEGER NOT NULL CHECK (inliers >= 0),
+        outcome    TEXT CHECK (outcome IN
+                       ('verified', 'planar', 'pure_rotation', 'too_few_inliers', 'degenerate')),
+        pose       BLOB CHECK (pose IS NULL OR length(pose) = 96),
+        kind       TEXT NOT NULL CHECK (kind IN ('pair', 'sequence')),
+        PRIMARY KEY (a, b),
+        CHECK (a < b)
+    );
+    CREATE TABLE place_sets (
+        name TEXT PRIMARY KEY NOT NULL
+    );
+    CREATE TABLE places (
+        name  TEXT NOT NULL REFERENCES place_sets(name),
+        node  INTEGER NOT NULL REFERENCES images(id),
+        label INTEGER NOT NULL CHECK (label >= 0),
+        PRIMARY KEY (name, node)
+    );
+    CREATE TABLE reduction_sets (
+        name TEXT PRIMARY KEY NOT NULL
+    );
+    CREATE TABLE reductions (
+        name TEXT NOT NULL REFERENCES reduction_sets(name),
+        node INTEGER NOT NULL REFERENCES images(id),
+        PRIMARY KEY (name, node)
+    );
+    CREATE TABLE blobs (
+        name TEXT PRIMARY KEY NOT NULL,
+        data BLOB NOT NULL
+    );",
+    // 1 → 2: neighbour queries from the higher end of an edge.
+    "CREATE INDEX edges_b ON edges (b);",
+];
+
+/// The tables every map file holds (checked on open).
+const TABLES: &[&str] = &[
+    "meta",
+    "images",
+    "edges",
+    "place_sets",
+    "places",
+    "reduction_sets",
+    "reductions",
+    "blobs",
+];
+
+const EDGE_COLUMNS: &str = "a, b, similarity, tentative, inliers, outcome, pose, kind";
+
+const UPSERT_EDGE: &str =
+    "INSERT INTO edges (a, b, similarity, tentative, inliers, outcome, pose, kind)
+     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
+     ON CONFLICT (a, b) DO UPDATE SET similarity = excluded.similarity,
+        tentative = excluded.tentative, inliers = excluded.inliers, outcome = excluded.outcome,
+        pose = excluded.pose, kind = excluded.kind";
+
+const INSERT_IMAGE: &str =
+    "INSERT INTO images (id, name, camera, width, height, n_features, features)
+     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)";
+
+/// An SQLite failure with the kind it maps to and the context it happened in (the source of the
+/// [`Error`] the store returns).
+#[derive(Debug)]
+struct SqliteFailure {
+    kind: ErrorKind,
+    message: String,
+    source: rusqlite::Error,
+}
+
+impl fmt::Display for SqliteFailure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for SqliteFailure {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.source)
+    }
+}
+
+impl HasErrorKind for SqliteFailure {
+    fn kind(&self) -> ErrorKind {
+        self.kind
+    }
+}
+
+/// The [`ErrorKind`] of a rusqlite error, by its SQLite error code.
+fn kind_of(e: &rusqlite::Error) -> ErrorKind {
+    use rusqlite::Error as E;
+    match e {
+        E::SqliteFailure(f, _) => match f.code {
+            ErrorCode::DatabaseCorrupt | ErrorCode::NotADatabase | ErrorCode::TypeMismatch => {
+                ErrorKind::CorruptData
+            }
+            ErrorCode::ConstraintViolation | ErrorCode::TooBig | ErrorCode::ParameterOutOfRange => {
+                ErrorKind::InvalidParameter
+            }
+            _ => ErrorKind::Io,
+        },
+        E::FromSqlConversionFailure(..)
+        | E::IntegralValueOutOfRange(..)
+        | E::Utf8Error(..)
+        | E::InvalidColumnType(..) => ErrorKind::CorruptData,
+        E::NulError(_) | E::InvalidPath(_) | E::ToSqlConversionFailure(_) => {
+            ErrorKind::InvalidParameter
+        }
+        _ => ErrorKind::Io,
+    }
+}
 
 /// A map in an SQLite file (or in memory).
+///
+/// One connection; the store is `Send` (move it to a writer thread) but not shared between
+/// threads — open another [`SqliteStore`] (e.g. [`open_read_only`](SqliteStore::open_read_only))
+/// per reader.
 #[derive(Debug)]
 pub struct SqliteStore {
     conn: rusqlite::Connection,
+    /// The file, for messages (`:memory:` for in-memory maps).
+    label: String,
+    read_only: bool,
+}
+
+/// How [`SqliteStore::open_with`] treats the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    ReadWrite,
+    ReadOnly,
 }
 
 impl SqliteStore {
-    /// Creates a new map file; refuses an existing file (`InvalidParameter`).
+    /// Creates a new map file at `path` with the current schema, in one transaction.
+    ///
+    /// Errors: `InvalidParameter` if `path` exists (an existing file is never overwritten);
+    /// `Io` if the file cannot be created.
     pub fn create(path: &Path) -> Result<SqliteStore> {
-        Err(todo_err("SqliteStore::create"))
+        let label = path.display().to_string();
+        // `create_new` is atomic: two processes cannot both create the same map.
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+        {
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                return Err(Error::invalid(format!(
+                    "map {label}: file exists; open it or choose a new path"
+                )));
+            }
+            Err(e) => {
+                return Err(Error::new(
+                    ErrorKind::Io,
+                    format!("map {label}: cannot create: {e}"),
+                ));
+            }
+        }
+        match Self::open_with(path, Mode::ReadWrite) {
+            Ok(store) => Ok(store),
+            Err(e) => {
+                // The file is ours and holds nothing committed: do not leave an empty map behind.
+                let _ = std::fs::remove_file(path);
+                Err(e)
+            }
+        }
     }
-    /// Opens an existing map for reading and writing (migrating an older schema).
+
+    /// Opens an existing map for reading and writing, migrating an older schema (one
+    /// transaction).
+    ///
+    /// An empty SQLite file (no tables, e.g. a `create` killed before its transaction committed)
+    /// is initialized. Checks the file's integrity (`PRAGMA quick_check`, `O(file size)`) before
+    /// anything is written.
+    ///
+    /// Errors: `NotFound` if there is no file; `CorruptData` if it is not an SQLite file, not a
+    /// topomap map, or damaged; `Unsupported` for a newer schema; `Io` for SQLite I/O failures.
     pub fn open(path: &Path) -> Result<SqliteStore> {
-        Err(todo_err("SqliteStore::open"))
+        Self::open_with(path, Mode::ReadWrite)
     }
-    /// Opens an existing map read-only (for queries while a writer adds images).
+
+    /// Opens an existing map read-only (`SQLITE_OPEN_READ_ONLY`), for queries while a writer
+    /// adds images in another connection or process. Older schemas are read without migrating;
+    /// mutating calls fail with `Unsupported`.
+    ///
+    /// Errors: as [`open`](Self::open); an empty SQLite file is `CorruptData`.
     pub fn open_read_only(path: &Path) -> Result<SqliteStore> {
-        Err(todo_err("SqliteStore::open_read_only"))
+        Self::open_with(path, Mode::ReadOnly)
     }
+
     /// Opens the map at `path`, creating it when the file does not exist.
+    ///
+    /// Errors: as [`open`](Self::open) and [`create`](Self::create).
     pub fn open_or_create(path: &Path) -> Result<SqliteStore> {
-        Err(todo_err("SqliteStore::open_or_create"))
+        if path.exists() {
+            return Self::open(path);
+        }
+        match Self::create(path) {
+            // Lost a race with another process creating the same file.
+            Err(e) if e.kind() == ErrorKind::InvalidParameter && path.exists() => Self::open(path),
+            other => other,
+        }
     }
-    /// A map in memory (tests, scratch work).
+
+    /// A map in memory (tests, scratch work); gone when dropped.
+    ///
+    /// Errors: `Io` if SQLite cannot allocate it.
     pub fn in_memory() -> Result<SqliteStore> {
-        Err(todo_err("SqliteStore::in_memory"))
+        let label = ":memory:".to_string();
+        let conn = Connection::open_in_memory()
+            .map_err(|e| sql_err(&label, "cannot open an in-memory map", e))?;
+        let mut store = SqliteStore {
+            conn,
+            label,
+            read_only: false,
+        };
+        store.configure(Mode::ReadWrite)?;
+        store.migrate(0)?;
+        Ok(store)
     }
+
+    /// The full `PRAGMA integrity_check` (every page, every index against its table, `O(file
+    /// size · log)`), then a decode of every feature blob; opening runs only the quicker
+    /// structural check.
+    ///
+    /// Errors: `CorruptData` naming the first problems found; `Io` for SQLite failures.
+    pub fn verify_integrity(&self) -> Result<()> {
+        let label = &self.label;
+        let mut stmt = self
+            .conn
+            .prepare("PRAGMA integrity_check(5)")
+            .map_err(|e| sql_err(label, "integrity check failed", e))?;
+        let rows: Vec<String> = stmt
+            .query_map([], |r| r.get::<_, String>(0))
+            .and_then(|rows| rows.collect())
+            .map_err(|e| sql_err(label, "integrity check failed", e))?;
+        if rows != ["ok"] {
+            return Err(Error::new(
+                ErrorKind::CorruptData,
+                format!("map {label}: damaged: {}", rows.join("; ")),
+            ));
+        }
+        for image in self.images()? {
+            self.features(image.id)?;
+        }
+        self.edges()?;
+        Ok(())
+    }
+
+    /// The file this store reads (`:memory:` for in-memory maps), as shown in messages.
+    pub fn path_label(&self) -> &str {
+        &self.label
+    }
+
+    /// Whether mutating calls are refused.
+    pub fn is_read_only(&self) -> bool {
+        self.read_only
+    }
+
+    /// The edges touching node `id` (either end), sorted by `(a, b)`; uses the primary key for
+    /// `a = id` and the schema-2 index for `b = id`, `O(log E + degree)`.
+    ///
+    /// Errors: `CorruptData` for undecodable rows; `Io` for SQLite failures.
+    pub fn neighbours(&self, id: NodeId) -> Result<Vec<EdgeRecord>> {
+        let sql = format!(
+            "SELECT {EDGE_COLUMNS} FROM edges WHERE a = ?1
+             UNION ALL SELECT {EDGE_COLUMNS} FROM edges WHERE b = ?1 ORDER BY a, b"
+        );
+        self.query_edges(&sql, params![id], &format!("edges of image {id}"))
+    }
+
+    /// Runs `f` inside one read transaction, so that all its queries see the same snapshot of the
+    /// map even while another connection writes (e.g. `image_count` and `edges` agree). `f` must
+    /// not call `snapshot` again (SQLite transactions do not nest).
+    ///
+    /// ```
+    /// use topomap_map::{MapStore, SqliteStore};
+    ///
+    /// let store = SqliteStore::in_memory()?;
+    /// let (n, e) = store.snapshot(|s| Ok((s.image_count()?, s.edges()?.len())))?;
+    /// assert_eq!((n, e), (0, 0));
+    /// # Ok::<(), topomap_traits::Error>(())
+    /// ```
+    ///
+    /// Errors: those of `f`; `Io` if the transaction cannot start or end.
+    pub fn snapshot<T>(&self, f: impl FnOnce(&SqliteStore) -> Result<T>) -> Result<T> {
+        let tx = self
+            .conn
+            .unchecked_transaction()
+            .map_err(|e| sql_err(&self.label, "cannot begin a read transaction", e))?;
+        let out = f(self)?;
+        // A read transaction has nothing to commit; ending it cannot lose data.
+        tx.commit()
+            .map_err(|e| sql_err(&self.label, "cannot end a read transaction", e))?;
+        Ok(out)
+    }
+
+    /// Closes the connection, reporting what dropping it would ignore (the final WAL checkpoint
+    /// of the last connection to a file).
+    ///
+    /// Errors: `Io` if SQLite cannot close the file cleanly (committed data is safe either way).
+    pub fn close(self) -> Result<()> {
+        let label = self.label;
+        self.conn
+            .close()
+            .map_err(|(_, e)| sql_err(&label, "cannot close", e))
+    }
+
+    fn open_with(path: &Path, mode: Mode) -> Result<SqliteStore> {
+        let label = path.display().to_string();
+        match std::fs::metadata(path) {
+            Ok(m) if m.is_dir() => {
+                return Err(Error::invalid(format!(
+                    "map {label}: is a directory, not a map file"
+                )));
+            }
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(Error::new(
+                    ErrorKind::NotFound,
+                    format!("map {label}: no such file"),
+                ));
+            }
+            Err(e) => return Err(Error::new(ErrorKind::Io, format!("map {label}: {e}"))),
+        }
+        // No SQLITE_OPEN_CREATE (the file exists) and no SQLITE_OPEN_URI (a path is a path).
+        let flags = match mode {
+            Mode::ReadWrite => OpenFlags::SQLITE_OPEN_READ_WRITE,
+            Mode::ReadOnly => OpenFlags::SQLITE_OPEN_READ_ONLY,
+        } | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+        let conn = Connection::open_with_flags(path, flags)
+            .map_err(|e| sql_err(&label, "cannot open", e))?;
+        let mut store = SqliteStore {
+            conn,
+            label,
+            read_only: mode == Mode::ReadOnly,
+        };
+        store
+            .conn
+            .busy_timeout(BUSY_TIMEOUT)
+            .map_err(|e| sql_err(&store.label, "cannot set the busy timeout", e))?;
+        // Identify and check the file with reads only; nothing is written before this passes —
+        // not even the checkpoint SQLite runs when the last connection closes, which would move
+        // a crashed writer's WAL into a file this build refuses.
+        store
+            .conn
+            .set_db_config(DbConfig::SQLITE_DBCONFIG_NO_CKPT_ON_CLOSE, true)
+            .map_err(|e| sql_err(&store.label, "cannot configure the connection", e))?;
+        let version = store.identify(mode)?;
+        store
+            .conn
+            .set_db_config(DbConfig::SQLITE_DBCONFIG_NO_CKPT_ON_CLOSE, false)
+            .map_err(|e| sql_err(&store.label, "cannot configure the connection", e))?;
+        if mode == Mode::ReadWrite {
+            // SQLite silently opens a write-protected file read-only.
+            let ro = store
+                .conn
+                .is_readonly(rusqlite::MAIN_DB)
+                .map_err(|e| sql_err(&store.label, "cannot open", e))?;
+            if ro {
+                return Err(Error::new(
+                    ErrorKind::Io,
+                    format!(
+                        "map {}: the file is not writable; open it read-only to query it",
+                        store.label
+                    ),
+                ));
+            }
+        }
+        store.configure(mode)?;
+        if mode == Mode::ReadWrite && version < SCHEMA_VERSION {
+            store.migrate(version)?;
+        }
+        Ok(store)
+    }
+
+    /// Reads the file's identity and checks it: returns its schema version (0 for an empty
+    /// database that may be initialized).
+    fn identify(&self, mode: Mode) -> Result<u32> {
+        let label = &self.label;
+        let not_sqlite = |e: rusqlite::Error| {
+            let kind = kind_of(&e);
+            let what = if kind == ErrorKind::CorruptData {
+                "not an SQLite database, or a damaged one"
+            } else {
+                "cannot read"
+            };
+            sql_err(label, what, e)
+        };
+        let app_id: i32 = self
+            .conn
+            .query_row("PRAGMA application_id", [], |r| r.get(0))
+            .map_err(not_sqlite)?;
+        let version: i64 = self
+            .conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(not_sqlite)?;
+        let n_objects: i64 = self
+            .conn
+            .query_row("SELECT count(*) FROM sqlite_schema", [], |r| r.get(0))
+            .map_err(not_sqlite)?;
+        if app_id != APPLICATION_ID {
+            if app_id == 0 && version == 0 && n_objects == 0 {
+                if mode == Mode::ReadOnly {
+                    return Err(Error::new(
+                        ErrorKind::CorruptData,
+                        format!("map {label}: an empty SQLite database, not a topomap map"),
+                    ));
+                }
+                return Ok(0);
+            }
+            return Err(Error::new(
+                ErrorKind::CorruptData,
+                format!(
+                    "map {label}: an SQLite database but not a topomap map \
+                     (application_id {app_id:#010x}, expected {APPLICATION_ID:#010x}; \
+                     {n_objects} schema objects)"
+                ),
+            ));
+        }
+        let version = u32::try_from(version).unwrap_or(0);
+        if version == 0 {
+            return Err(Error::new(
+                ErrorKind::CorruptData,
+                format!("map {label}: a topomap map without a schema version"),
+            ));
+        }
+        if version > SCHEMA_VERSION {
+            return Err(Error::new(
+                ErrorKind::Unsupported,
+                format!(
+                    "map {label}: schema version {version} is newer than this build's \
+                     {SCHEMA_VERSION}; use a newer topomap"
+                ),
+            ));
+        }
+        if mode == Mode::ReadOnly && version < OLDEST_READABLE {
+            return Err(Error::new(
+                ErrorKind::Unsupported,
+                format!(
+                    "map {label}: schema version {version} must be migrated to {SCHEMA_VERSION} \
+                     before it can be read; open it read-write once"
+                ),
+            ));
+        }
+        self.check_integrity()?;
+        for table in TABLES {
+            let found: Option<i64> = self
+                .conn
+                .query_row(
+                    "SELECT 1 FROM sqlite_schema WHERE type = 'table' AND name = ?1",
+                    [table],
+                    |r| r.get(0),
+                )
+                .optional()
+                .map_err(not_sqlite)?;
+            if found.is_none() {
+                return Err(Error::new(
+                    ErrorKind::CorruptData,
+                    format!("map {label}: table `{table}` is missing (schema version {version})"),
+                ));
+            }
+        }
+        Ok(version)
+    }
+
+    /// `PRAGMA quick_check`: every page readable, b-trees well formed (`O(file size)`).
+    fn check_integrity(&self) -> Result<()> {
+        let label = &self.label;
+        let mut stmt = self
+            .conn
+            .prepare("PRAGMA quick_check(5)")
+            .map_err(|e| sql_err(label, "damaged (integrity check failed)", e))?;
+        let rows: Vec<String> = stmt
+            .query_map([], |r| r.get::<_, String>(0))
+            .and_then(|rows| rows.collect())
+            .map_err(|e| sql_err(label, "damaged (integrity check failed)", e))?;
+        if rows == ["ok"] {
+            return Ok(());
+        }
+        Err(Error::new(
+            ErrorKind::CorruptData,
+            format!("map {label}: damaged or truncated: {}", rows.join("; ")),
+        ))
+    }
+
+    /// Per-connection settings; WAL mode (persistent, a write) only for read-write files.
+    fn configure(&mut self, mode: Mode) -> Result<()> {
+        let label = &self.label;
+        if mode == Mode::ReadWrite && label != ":memory:" {
+            let jm: String = self
+                .conn
+                .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
+                .map_err(|e| sql_err(label, "cannot switch to WAL mode", e))?;
+            if !jm.eq_ignore_ascii_case("wal") {
+                return Err(Error::new(
+                    ErrorKind::Io,
+                    format!("map {label}: cannot switch to WAL mode (journal mode is {jm})"),
+                ));
+            }
+        }
+        self.conn
+            .execute_batch("PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;")
+            .map_err(|e| sql_err(label, "cannot configure the connection", e))?;
+        Ok(())
+    }
+
+    /// Applies `MIGRATIONS[from..]` in one transaction and sets the version (and, for a new
+    /// file, the application id).
+    fn migrate(&mut self, from: u32) -> Result<()> {
+        let label = self.label.clone();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(&label, "cannot begin the migration", e))?;
+        // Another connection may have migrated the file since it was identified.
+        let now: i64 = tx
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(|e| sql_err(&label, "cannot read the schema version", e))?;
+        let now = u32::try_from(now).unwrap_or(u32::MAX);
+        if now != from && now >= SCHEMA_VERSION {
+            return if now == SCHEMA_VERSION {
+                Ok(())
+            } else {
+                Err(Error::new(
+                    ErrorKind::Unsupported,
+                    format!(
+                        "map {label}: schema version {now} is newer than this build's {SCHEMA_VERSION}"
+                    ),
+                ))
+            };
+        }
+        let steps = MIGRATIONS.get(now as usize..).unwrap_or(&[]);
+        for (i, step) in steps.iter().enumerate() {
+            tx.execute_batch(step).map_err(|e| {
+                let v = now as usize + i;
+                sql_err(
+                    &label,
+                    &format!("migration from schema {v} to {} failed", v + 1),
+                    e,
+                )
+            })?;
+        }
+        if now == 0 {
+            tx.pragma_update(None, "application_id", APPLICATION_ID)
+                .map_err(|e| sql_err(&label, "cannot set the application id", e))?;
+        }
+        tx.pragma_update(None, "user_version", SCHEMA_VERSION)
+            .map_err(|e| sql_err(&label, "cannot set the schema version", e))?;
+        tx.commit()
+            .map_err(|e| sql_err(&label, "cannot commit the migration", e))?;
+        Ok(())
+    }
+
+    fn check_writable(&self, what: &str) -> Result<()> {
+        if self.read_only {
+            return Err(Error::new(
+                ErrorKind::Unsupported,
+                format!("map {}: opened read-only; cannot {what}", self.label),
+            ));
+        }
+        Ok(())
+    }
+
+    /// `max(id) + 1`, i.e. the number of images (ids are dense), in `O(log n)`.
+    fn next_id(conn: &Connection, label: &str) -> Result<u32> {
+        let n: i64 = conn
+            .query_row("SELECT coalesce(max(id) + 1, 0) FROM images", [], |r| {
+                r.get(0)
+            })
+            .map_err(|e| sql_err(label, "cannot count images", e))?;
+        u32::try_from(n).map_err(|_| {
+            Error::new(
+                ErrorKind::CorruptData,
+                format!("map {label}: image id {n} out of range"),
+            )
+        })
+    }
+
+    fn query_edges(
+        &self,
+        sql: &str,
+        p: impl rusqlite::Params,
+        what: &str,
+    ) -> Result<Vec<EdgeRecord>> {
+        let label = &self.label;
+        let mut stmt = self
+            .conn
+            .prepare_cached(sql)
+            .map_err(|e| sql_err(label, &format!("cannot read {what}"), e))?;
+        let rows = stmt
+            .query_map(p, |r| {
+                Ok(RawEdge {
+                    a: r.get(0)?,
+                    b: r.get(1)?,
+                    similarity: r.get(2)?,
+                    tentative: r.get(3)?,
+                    inliers: r.get(4)?,
+                    outcome: r.get(5)?,
+                    pose: r.get(6)?,
+                    kind: r.get(7)?,
+                })
+            })
+            .map_err(|e| sql_err(label, &format!("cannot read {what}"), e))?;
+        let mut out = Vec::new();
+        for row in rows {
+            let raw = row.map_err(|e| sql_err(label, &format!("cannot read {what}"), e))?;
+            out.push(raw.decode(label)?);
+        }
+        Ok(out)
+    }
+
+    fn read_set(
+        &self,
+        list: &str,
+        table: &str,
+        sql: &str,
+        name: &str,
+    ) -> Result<Option<Vec<(NodeId, u32)>>> {
+        let label = &self.label;
+        let ctx = format!("cannot read {list} `{name}`");
+        let exists: Option<i64> = self
+            .conn
+            .query_row(
+                &format!("SELECT 1 FROM {table} WHERE name = ?1"),
+                [name],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        if exists.is_none() {
+            return Ok(None);
+        }
+        let mut stmt = self
+            .conn
+            .prepare_cached(sql)
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        let rows: Vec<(NodeId, u32)> = stmt
+            .query_map([name], |r| Ok((r.get(0)?, r.get(1)?)))
+            .and_then(|rows| rows.collect())
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        Ok(Some(rows))
+    }
+}
+
+/// A rusqlite error with its kind and a message naming the file and the context.
+fn sql_err(label: &str, context: &str, e: rusqlite::Error) -> Error {
+    let kind = kind_of(&e);
+    Error::wrap(SqliteFailure {
+        kind,
+        message: format!("map {label}: {context}: {e}"),
+        source: e,
+    })
+}
+
+fn outcome_text(o: Outcome) -> &'static str {
+    match o {
+        Outcome::Verified => "verified",
+        Outcome::Planar => "planar",
+        Outcome::PureRotation => "pure_rotation",
+        Outcome::TooFewInliers => "too_few_inliers",
+        Outcome::Degenerate => "degenerate",
+    }
+}
+
+fn outcome_from(s: &str) -> Option<Outcome> {
+    Some(match s {
+        "verified" => Outcome::Verified,
+        "planar" => Outcome::Planar,
+        "pure_rotation" => Outcome::PureRotation,
+        "too_few_inliers" => Outcome::TooFewInliers,
+        "degenerate" => Outcome::Degenerate,
+        _ => return None,
+    })
+}
+
+fn kind_text(k: EdgeKind) -> &'static str {
+    match k {
+        EdgeKind::Pair => "pair",
+        EdgeKind::Sequence => "sequence",
+    }
+}
+
+fn kind_from(s: &str) -> Option<EdgeKind> {
+    match s {
+        "pair" => Some(EdgeKind::Pair),
+        "sequence" => Some(EdgeKind::Sequence),
+        _ => None,
+    }
+}
+
+/// The 96-byte encoding of a pose: `R` row-major, then `t`, little-endian `f64`.
+fn encode_pose(p: &RelativePose) -> Vec<u8> {
+    let r = p.rotation.matrix();
+    let t = p.translation.as_ref();
+    let mut out = Vec::with_capacity(POSE_BYTES);
+    for i in 0..3 {
+        for j in 0..3 {
+            out.extend_from_slice(&r[(i, j)].to_le_bytes());
+        }
+    }
+    for i in 0..3 {
+        out.extend_from_slice(&t[i].to_le_bytes());
+    }
+    out
+}
+
+/// Decodes [`encode_pose`]; `None` for a wrong length or a non-finite entry.
+fn decode_pose(bytes: &[u8]) -> Option<RelativePose> {
+    if bytes.len() != POSE_BYTES {
+        return None;
+    }
+    let mut v = [0.0f64; 12];
+    for (k, chunk) in bytes.chunks_exact(8).enumerate() {
+        let arr: [u8; 8] = chunk.try_into().ok()?;
+        let x = f64::from_le_bytes(arr);
+        if !x.is_finite() {
+            return None;
+        }
+        *v.get_mut(k)? = x;
+    }
+    let r = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]);
+    Some(RelativePose {
+        // Stored exactly as written; no re-orthonormalization, so the round trip is bit-exact.
+        rotation: Rotation3::from_matrix_unchecked(r),
+        translation: Unit::new_unchecked(Vector3::new(v[9], v[10], v[11])),
+    })
+}
+
+/// An edge row as stored.
+struct RawEdge {
+    a: i64,
+    b: i64,
+    similarity: f64,
+    tentative: i64,
+    inliers: i64,
+    outcome: Option<String>,
+    pose: Option<Vec<u8>>,
+    kind: String,
+}
+
+impl RawEdge {
+    fn decode(self, label: &str) -> Result<EdgeRecord> {
+        let (a, b) = (self.a, self.b);
+        let bad = |what: &str| {
+            Error::new(
+                ErrorKind::CorruptData,
+                format!("map {label}: edge ({a}, {b}): {what}"),
+            )
+        };
+        let id = |x: i64| u32::try_from(x).map_err(|_| bad("node id out of range"));
+        let count = |x: i64, what: &str| u32::try_from(x).map_err(|_| bad(what));
+        let outcome = match self.outcome {
+            None => None,
+            Some(s) => {
+                Some(outcome_from(&s).ok_or_else(|| bad(&format!("unknown outcome `{s}`")))?)
+            }
+        };
+        let pose = match self.pose {
+            None => None,
+            Some(p) => Some(decode_pose(&p).ok_or_else(|| bad("undecodable pose"))?),
+        };
+        Ok(EdgeRecord {
+            a: id(a)?,
+            b: id(b)?,
+            similarity: self.similarity,
+            tentative: count(self.tentative, "tentative count out of range")?,
+            inliers: count(self.inliers, "inlier count out of range")?,
+            outcome,
+            pose,
+            kind: kind_from(&self.kind)
+                .ok_or_else(|| bad(&format!("unknown kind `{}`", self.kind)))?,
+        })
+    }
+}
+
+/// Checks an edge against the nodes `0..n_nodes`; `what` names it in messages.
+fn validate_edge(label: &str, e: &EdgeRecord, n_nodes: u32) -> Result<()> {
+    let (a, b) = (e.a, e.b);
+    if a >= b {
+        return Err(Error::invalid(format!(
+            "map {label}: edge ({a}, {b}): must have a < b (store each pair once, lower id first)"
+        )));
+    }
+    if b >= n_nodes {
+        return Err(Error::invalid(format!(
+            "map {label}: edge ({a}, {b}): node {b} does not exist (the map has {n_nodes} images)"
+        )));
+    }
+    if !e.similarity.is_finite() {
+        return Err(Error::non_finite(format!(
+            "map {label}: edge ({a}, {b}): similarity {} is not finite",
+            e.similarity
+        )));
+    }
+    if e.similarity < 0.0 {
+        return Err(Error::invalid(format!(
+            "map {label}: edge ({a}, {b}): similarity {} is negative",
+            e.similarity
+        )));
+    }
+    if let Some(p) = &e.pose {
+        let finite = p.rotation.matrix().iter().all(|x| x.is_finite())
+            && p.translation.iter().all(|x| x.is_finite());
+        if !finite {
+            return Err(Error::non_finite(format!(
+                "map {label}: edge ({a}, {b}): the relative pose is not finite"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Checks an image to add; returns its feature count.
+fn validate_image(label: &str, image: &NewImage<'_>) -> Result<u32> {
+    if image.name.is_empty() {
+        return Err(Error::invalid(format!(
+            "map {label}: an image needs a non-empty name"
+        )));
+    }
+    u32::try_from(image.features.len()).map_err(|_| {
+        Error::invalid(format!(
+            "map {label}: image `{}`: {} features is more than a map stores",
+            image.name,
+            image.features.len()
+        ))
+    })
+}
+
+fn insert_edges(tx: &rusqlite::Transaction<'_>, label: &str, edges: &[EdgeRecord]) -> Result<()> {
+    let mut stmt = tx
+        .prepare_cached(UPSERT_EDGE)
+        .map_err(|e| sql_err(label, "cannot write edges", e))?;
+    for e in edges {
+        let pose = e.pose.as_ref().map(encode_pose);
+        stmt.execute(params![
+            e.a,
+            e.b,
+            e.similarity,
+            e.tentative,
+            e.inliers,
+            e.outcome.map(outcome_text),
+            pose,
+            kind_text(e.kind),
+        ])
+        .map_err(|err| sql_err(label, &format!("cannot write edge ({}, {})", e.a, e.b), err))?;
+    }
+    Ok(())
+}
+
+/// Validates names (non-empty, unique in the batch and not already stored) and inserts the
+/// images with ids from `first`.
+fn insert_images(
+    tx: &rusqlite::Transaction<'_>,
+    label: &str,
+    first: u32,
+    images: &[NewImage<'_>],
+) -> Result<Vec<NodeId>> {
+    let mut seen = HashSet::with_capacity(images.len());
+    let mut counts = Vec::with_capacity(images.len());
+    {
+        let mut lookup = tx
+            .prepare_cached("SELECT id FROM images WHERE name = ?1")
+            .map_err(|e| sql_err(label, "cannot look up image names", e))?;
+        for image in images {
+            counts.push(validate_image(label, image)?);
+            if !seen.insert(image.name) {
+                return Err(Error::invalid(format!(
+                    "map {label}: image name `{}` appears twice in the batch",
+                    image.name
+                )));
+            }
+            let old: Option<i64> = lookup
+                .query_row([image.name], |r| r.get(0))
+                .optional()
+                .map_err(|e| sql_err(label, "cannot look up image names", e))?;
+            if let Some(old) = old {
+                return Err(Error::invalid(format!(
+                    "map {label}: an image named `{}` already exists (id {old})",
+                    image.name
+                )));
+            }
+        }
+    }
+    let n = u32::try_from(images.len())
+        .ok()
+        .and_then(|n| first.checked_add(n))
+        .ok_or_else(|| Error::invalid(format!("map {label}: too many images")))?;
+    let mut stmt = tx
+        .prepare_cached(INSERT_IMAGE)
+        .map_err(|e| sql_err(label, "cannot write images", e))?;
+    let ids: Vec<NodeId> = (first..n).collect();
+    for ((image, &id), &nf) in images.iter().zip(&ids).zip(&counts) {
+        let blob = serialize::encode(image.features);
+        stmt.execute(params![
+            id,
+            image.name,
+            image.camera,
+            image.width,
+            image.height,
+            nf,
+            blob
+        ])
+        .map_err(|e| sql_err(label, &format!("cannot write image `{}`", image.name), e))?;
+    }
+    Ok(ids)
 }
 
 impl MapStore for SqliteStore {
     fn backend(&self) -> &str {
         "sqlite"
     }
+
     fn schema_version(&self) -> Result<u32> {
-        Err(todo_err("sqlite"))
+        let v: i64 = self
+            .conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(|e| sql_err(&self.label, "cannot read the schema version", e))?;
+        u32::try_from(v).map_err(|_| {
+            Error::new(
+                ErrorKind::CorruptData,
+                format!("map {}: schema version {v}", self.label),
+            )
+        })
     }
+
     fn add_image(&mut self, image: &NewImage<'_>, links: &[EdgeRecord]) -> Result<NodeId> {
-        Err(todo_err("sqlite"))
+        self.check_writable(&format!("add image `{}`", image.name))?;
+        let label = self.label.as_str();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, "cannot begin a transaction", e))?;
+        let id = Self::next_id(&tx, label)?;
+        let n_after = id
+            .checked_add(1)
+            .ok_or_else(|| Error::invalid(format!("map {label}: too many images")))?;
+        validate_image(label, image)?;
+        for link in links {
+            validate_edge(label, link, n_after).map_err(|e| {
+                Error::new(
+                    e.kind(),
+                    format!(
+                        "{} (link of new image `{}`, id {id})",
+                        e.message(),
+                        image.name
+                    ),
+                )
+            })?;
+        }
+        let ids = insert_images(&tx, label, id, std::slice::from_ref(image))?;
+        insert_edges(&tx, label, links)?;
+        tx.commit()
+            .map_err(|e| sql_err(label, &format!("cannot commit image `{}`", image.name), e))?;
+        Ok(ids.first().copied().unwrap_or(id))
     }
+
     fn add_images(&mut self, images: &[NewImage<'_>]) -> Result<Vec<NodeId>> {
-        Err(todo_err("sqlite"))
+        self.check_writable("add images")?;
+        let label = self.label.as_str();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, "cannot begin a transaction", e))?;
+        let first = Self::next_id(&tx, label)?;
+        let ids = insert_images(&tx, label, first, images)?;
+        tx.commit()
+            .map_err(|e| sql_err(label, "cannot commit images", e))?;
+        Ok(ids)
     }
+
     fn put_edges(&mut self, edges: &[EdgeRecord]) -> Result<()> {
-        Err(todo_err("sqlite"))
+        self.check_writable("write edges")?;
+        let label = self.label.as_str();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, "cannot begin a transaction", e))?;
+        let n = Self::next_id(&tx, label)?;
+        for e in edges {
+            validate_edge(label, e, n)?;
+        }
+        insert_edges(&tx, label, edges)?;
+        tx.commit()
+            .map_err(|e| sql_err(label, "cannot commit edges", e))?;
+        Ok(())
     }
+
     fn image_count(&self) -> Result<usize> {
-        Err(todo_err("sqlite"))
+        Ok(Self::next_id(&self.conn, &self.label)? as usize)
     }
+
     fn images(&self) -> Result<Vec<ImageRecord>> {
-        Err(todo_err("sqlite"))
+        let label = &self.label;
+        let mut stmt = self
+            .conn
+            .prepare_cached(
+                "SELECT id, name, camera, width, height, n_features FROM images ORDER BY id",
+            )
+            .map_err(|e| sql_err(label, "cannot read images", e))?;
+        let rows = stmt
+            .query_map([], |r| {
+                Ok(ImageRecord {
+                    id: r.get(0)?,
+                    name: r.get(1)?,
+                    camera: r.get(2)?,
+                    width: r.get(3)?,
+                    height: r.get(4)?,
+                    n_features: r.get(5)?,
+                })
+            })
+            .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
+            .map_err(|e| sql_err(label, "cannot read images", e))?;
+        Ok(rows)
     }
+
     fn image_by_name(&self, name: &str) -> Result<Option<ImageRecord>> {
-        Err(todo_err("sqlite"))
+        let label = &self.label;
+        self.conn
+            .prepare_cached(
+                "SELECT id, name, camera, width, height, n_features FROM images WHERE name = ?1",
+            )
+            .and_then(|mut stmt| {
+                stmt.query_row([name], |r| {
+                    Ok(ImageRecord {
+                        id: r.get(0)?,
+                        name: r.get(1)?,
+                        camera: r.get(2)?,
+                        width: r.get(3)?,
+                        height: r.get(4)?,
+                        n_features: r.get(5)?,
+                    })
+                })
+                .optional()
+            })
+            .map_err(|e| sql_err(label, &format!("cannot read image `{name}`"), e))
     }
+
     fn features(&self, id: NodeId) -> Result<FeatureSet> {
-        Err(todo_err("sqlite"))
+        let label = &self.label;
+        let row: Option<(String, u32, Vec<u8>)> = self
+            .conn
+            .prepare_cached("SELECT name, n_features, features FROM images WHERE id = ?1")
+            .and_then(|mut stmt| {
+                stmt.query_row([id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+                    .optional()
+            })
+            .map_err(|e| sql_err(label, &format!("cannot read the features of image {id}"), e))?;
+        let Some((name, n, blob)) = row else {
+            return Err(Error::new(
+                ErrorKind::NotFound,
+                format!("map {label}: no image with id {id}"),
+            ));
+        };
+        let set = serialize::decode(&blob).map_err(|e| {
+            Error::new(
+                ErrorKind::CorruptData,
+                format!("map {label}: features of image {id} `{name}`: {e}"),
+            )
+        })?;
+        if set.len() != n as usize {
+            return Err(Error::new(
+                ErrorKind::CorruptData,
+                format!(
+                    "map {label}: features of image {id} `{name}`: {} features stored, {n} recorded",
+                    set.len()
+                ),
+            ));
+        }
+        Ok(set)
     }
+
     fn edges(&self) -> Result<Vec<EdgeRecord>> {
-        Err(todo_err("sqlite"))
+        self.query_edges(
+            &format!("SELECT {EDGE_COLUMNS} FROM edges ORDER BY a, b"),
+            [],
+            "edges",
+        )
     }
+
     fn set_places(&mut self, name: &str, labels: &[(NodeId, u32)]) -> Result<()> {
-        Err(todo_err("sqlite"))
+        self.check_writable(&format!("write labeling `{name}`"))?;
+        let label = self.label.as_str();
+        let ctx = format!("cannot write labeling `{name}`");
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        let n = Self::next_id(&tx, label)?;
+        let mut seen = HashSet::with_capacity(labels.len());
+        for &(node, _) in labels {
+            if node >= n {
+                return Err(Error::invalid(format!(
+                    "map {label}: labeling `{name}`: node {node} does not exist (the map has {n} images)"
+                )));
+            }
+            if !seen.insert(node) {
+                return Err(Error::invalid(format!(
+                    "map {label}: labeling `{name}`: node {node} is labeled twice"
+                )));
+            }
+        }
+        tx.execute("DELETE FROM places WHERE name = ?1", [name])
+            .and_then(|_| {
+                tx.execute(
+                    "INSERT OR IGNORE INTO place_sets (name) VALUES (?1)",
+                    [name],
+                )
+            })
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        {
+            let mut stmt = tx
+                .prepare_cached("INSERT INTO places (name, node, label) VALUES (?1, ?2, ?3)")
+                .map_err(|e| sql_err(label, &ctx, e))?;
+            for &(node, l) in labels {
+                stmt.execute(params![name, node, l])
+                    .map_err(|e| sql_err(label, &ctx, e))?;
+            }
+        }
+        tx.commit().map_err(|e| sql_err(label, &ctx, e))
     }
+
     fn places(&self, name: &str) -> Result<Option<Vec<(NodeId, u32)>>> {
-        Err(todo_err("sqlite"))
+        self.read_set(
+            "labeling",
+            "place_sets",
+            "SELECT node, label FROM places WHERE name = ?1 ORDER BY node",
+            name,
+        )
     }
+
     fn set_reduction(&mut self, name: &str, kept: &[NodeId]) -> Result<()> {
-        Err(todo_err("sqlite"))
+        self.check_writable(&format!("write kept set `{name}`"))?;
+        let label = self.label.as_str();
+        let ctx = format!("cannot write kept set `{name}`");
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        let n = Self::next_id(&tx, label)?;
+        if let Some(&bad) = kept.iter().find(|&&k| k >= n) {
+            return Err(Error::invalid(format!(
+                "map {label}: kept set `{name}`: node {bad} does not exist (the map has {n} images)"
+            )));
+        }
+        let mut sorted = kept.to_vec();
+        sorted.sort_unstable();
+        sorted.dedup();
+        tx.execute("DELETE FROM reductions WHERE name = ?1", [name])
+            .and_then(|_| {
+                tx.execute(
+                    "INSERT OR IGNORE INTO reduction_sets (name) VALUES (?1)",
+                    [name],
+                )
+            })
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        {
+            let mut stmt = tx
+                .prepare_cached("INSERT INTO reductions (name, node) VALUES (?1, ?2)")
+                .map_err(|e| sql_err(label, &ctx, e))?;
+            for &node in &sorted {
+                stmt.execute(params![name, node])
+                    .map_err(|e| sql_err(label, &ctx, e))?;
+            }
+        }
+        tx.commit().map_err(|e| sql_err(label, &ctx, e))
     }
+
     fn reduction(&self, name: &str) -> Result<Option<Vec<NodeId>>> {
-        Err(todo_err("sqlite"))
+        Ok(self
+            .read_set(
+                "kept set",
+                "reduction_sets",
+                "SELECT node, 0 FROM reductions WHERE name = ?1 ORDER BY node",
+                name,
+            )?
+            .map(|v| v.into_iter().map(|(n, _)| n).collect()))
     }
+
     fn put_blob(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
-        Err(todo_err("sqlite"))
+        self.check_writable(&format!("write blob `{name}`"))?;
+        let label = self.label.as_str();
+        self.conn
+            .execute(
+                "INSERT INTO blobs (name, data) VALUES (?1, ?2)
+                 ON CONFLICT (name) DO UPDATE SET data = excluded.data",
+                params![name, bytes],
+            )
+            .map_err(|e| sql_err(label, &format!("cannot write blob `{name}`"), e))?;
+        Ok(())
     }
+
     fn blob(&self, name: &str) -> Result<Option<Vec<u8>>> {
-        Err(todo_err("sqlite"))
+        self.conn
+            .query_row("SELECT data FROM blobs WHERE name = ?1", [name], |r| {
+                r.get(0)
+            })
+            .optional()
+            .map_err(|e| sql_err(&self.label, &format!("cannot read blob `{name}`"), e))
     }
+
     fn set_meta(&mut self, key: &str, value: &str) -> Result<()> {
-        Err(todo_err("sqlite"))
+        self.check_writable(&format!("set `{key}`"))?;
+        let label = self.label.as_str();
+        self.conn
+            .execute(
+                "INSERT INTO meta (key, value) VALUES (?1, ?2)
+                 ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+                params![key, value],
+            )
+            .map_err(|e| sql_err(label, &format!("cannot set `{key}`"), e))?;
+        Ok(())
     }
+
     fn meta(&self, key: &str) -> Result<Option<String>> {
-        Err(todo_err("sqlite"))
+        self.conn
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .optional()
+            .map_err(|e| sql_err(&self.label, &format!("cannot read `{key}`"), e))
+    }
+}
+
+// Every schema version has exactly one migration step leading to it.
+const _: () = assert!(MIGRATIONS.len() == SCHEMA_VERSION as usize);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn schema_of(conn: &Connection) -> Vec<(String, String)> {
+        let mut stmt = conn
+            .prepare("SELECT name, sql FROM sqlite_schema WHERE sql IS NOT NULL ORDER BY name")
+            .expect("prepare");
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .and_then(|rows| rows.collect())
+            .expect("schema")
+    }
+
+    #[test]
+    fn pose_encoding_round_trips_bit_exactly() {
+        let p = RelativePose {
+            rotation: Rotation3::from_euler_angles(0.1, -2.9, 1e-300),
+            translation: Unit::new_normalize(Vector3::new(-0.0, 3.0, f64::MIN_POSITIVE)),
+        };
+        let bytes = encode_pose(&p);
+        assert_eq!(bytes.len(), POSE_BYTES);
+        let q = decode_pose(&bytes).expect("decode");
+        let bits = |p: &RelativePose| {
+            p.rotation
+                .matrix()
+                .iter()
+                .chain(p.translation.iter())
+                .map(|x| x.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&p), bits(&q));
+    }
+
+    #[test]
+    fn damaged_pose_bytes_are_rejected() {
+        let p = RelativePose {
+            rotation: Rotation3::identity(),
+            translation: Vector3::z_axis(),
+        };
+        let bytes = encode_pose(&p);
+        assert!(decode_pose(&bytes[..95]).is_none());
+        let mut nan = bytes.clone();
+        nan[..8].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(decode_pose(&nan).is_none());
+    }
+
+    #[test]
+    fn outcome_and_kind_texts_round_trip() {
+        for o in [
+            Outcome::Verified,
+            Outcome::Planar,
+            Outcome::PureRotation,
+            Outcome::TooFewInliers,
+            Outcome::Degenerate,
+        ] {
+            assert_eq!(outcome_from(outcome_text(o)), Some(o));
+        }
+        for k in [EdgeKind::Pair, EdgeKind::Sequence] {
+            assert_eq!(kind_from(kind_text(k)), Some(k));
+        }
+        assert_eq!(outcome_from("Verified"), None);
+        assert_eq!(kind_from(""), None);
+    }
+
+    #[test]
+    fn migrating_from_every_version_gives_the_fresh_schema() {
+        let fresh = SqliteStore::in_memory().expect("fresh");
+        let want = schema_of(&fresh.conn);
+        for from in 1..SCHEMA_VERSION {
+            let conn = Connection::open_in_memory().expect("conn");
+            for step in &MIGRATIONS[..from as usize] {
+                conn.execute_batch(step).expect("step");
+            }
+            conn.pragma_update(None, "application_id", APPLICATION_ID)
+                .expect("id");
+            conn.pragma_update(None, "user_version", from)
+                .expect("version");
+            let mut store = SqliteStore {
+                conn,
+                label: format!("v{from}"),
+                read_only: false,
+            };
+            assert_eq!(store.identify(Mode::ReadWrite).expect("identify"), from);
+            store.migrate(from).expect("migrate");
+            assert_eq!(store.schema_version().expect("version"), SCHEMA_VERSION);
+            assert_eq!(schema_of(&store.conn), want, "from version {from}");
+        }
+    }
+
+    #[test]
+    fn neighbour_query_uses_the_index_on_b() {
+        let store = SqliteStore::in_memory().expect("store");
+        let mut stmt = store
+            .conn
+            .prepare("EXPLAIN QUERY PLAN SELECT a FROM edges WHERE b = 3")
+            .expect("plan");
+        let plan: Vec<String> = stmt
+            .query_map([], |r| r.get::<_, String>(3))
+            .and_then(|rows| rows.collect())
+            .expect("plan rows");
+        assert!(plan.iter().any(|p| p.contains("edges_b")), "{plan:?}");
+    }
+
+    #[test]
+    fn sqlite_codes_map_to_error_kinds() {
+        let failure =
+            |code: i32| rusqlite::Error::SqliteFailure(rusqlite::ffi::Error::new(code), None);
+        assert_eq!(
+            kind_of(&failure(rusqlite::ffi::SQLITE_CORRUPT)),
+            ErrorKind::CorruptData
+        );
+        assert_eq!(
+            kind_of(&failure(rusqlite::ffi::SQLITE_NOTADB)),
+            ErrorKind::CorruptData
+        );
+        assert_eq!(
+            kind_of(&failure(rusqlite::ffi::SQLITE_IOERR)),
+            ErrorKind::Io
+        );
+        assert_eq!(kind_of(&failure(rusqlite::ffi::SQLITE_BUSY)), ErrorKind::Io);
+        assert_eq!(kind_of(&failure(rusqlite::ffi::SQLITE_FULL)), ErrorKind::Io);
+        assert_eq!(
+            kind_of(&failure(rusqlite::ffi::SQLITE_CONSTRAINT)),
+            ErrorKind::InvalidParameter
+        );
+    }
+
+    #[test]
+    fn sqlite_store_is_send() {
+        fn send<T: Send>() {}
+        send::<SqliteStore>();
     }
 }

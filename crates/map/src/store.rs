@@ -20,7 +20,7 @@ pub type NodeId = u32;
 
 /// The schema version this build writes and reads. Older files are migrated on open; newer ones
 /// are refused with [`ErrorKind::Unsupported`](topomap_traits::ErrorKind::Unsupported).
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// An image of the map, without its features.
 #[derive(Debug, Clone, PartialEq, Eq)]
