@@ -1,0 +1,322 @@
+//! `topomap build`: a map from an image folder, batch (unordered collection) or `--online`
+//! (a sequence, frame by frame, crash-safe).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use serde_json::{Value, json};
+use topomap_map::build::{Extracted, Skipped, build_batch, extract_images, list_images};
+use topomap_map::config::CONFIG_KEY;
+use topomap_map::online::{FrameOutcome, OnlineBuilder};
+use topomap_map::progress::Progress;
+use topomap_map::{BuildConfig, MapStore, Pipeline, SqliteStore};
+use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
+
+use crate::camera_arg::parse_camera;
+use crate::commands::common::context;
+use crate::output::Ctx;
+
+/// Frames the online vocabulary is trained on (at most).
+pub const ONLINE_TRAINING_FRAMES: usize = 32;
+
+/// Options of `topomap build`.
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// Folder of images (png, jpg, jpeg, pgm, ppm, pnm, tif, tiff), taken in file-name order; a
+    /// node's name is its file name. Unreadable or empty images are skipped and listed.
+    #[arg(long)]
+    pub images: PathBuf,
+    /// Camera SPEC of the images: `cylindrical:f=…[,cy=…][,u0=…]`,
+    /// `pinhole:fx=…,fy=…,cx=…,cy=…[,k1=…,k2=…,k3=…,p1=…,p2=…]`, `equirect`, or a JSON file
+    /// `{"model": "pinhole", "fx": …}` with the same fields.
+    #[arg(long)]
+    pub camera: String,
+    /// The map file (SQLite). A batch build needs a new (or empty) map; `--online` creates one or
+    /// continues an online map.
+    #[arg(long)]
+    pub map: PathBuf,
+    /// Geometric verifier [default: planar].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_robust::VERIFIER_NAMES))]
+    pub verifier: Option<String>,
+    /// Descriptor matcher [default: brute].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::MATCHER_NAMES))]
+    pub matcher: Option<String>,
+    /// Image index for the shortlist [default: vocabtree].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::INDEX_NAMES))]
+    pub index: Option<String>,
+    /// Similarity measure [default: inlier-ratio].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_graph::similarity::SIMILARITY_NAMES))]
+    pub similarity: Option<String>,
+    /// Shortlist length per image (0: all pairs in a batch build) [default: 12].
+    #[arg(long)]
+    pub candidates: Option<usize>,
+    /// Lowe's ratio of the descriptor matching [default: 0.8].
+    #[arg(long)]
+    pub ratio: Option<f32>,
+    /// Online (sequence) build, the image-collections paper's: for each frame in name order the
+    /// index shortlist is verified; a match only adds a link from the previous frame's node to the
+    /// matched node (a loop closure), otherwise the frame becomes a new node linked to the
+    /// previous one. One line per frame is printed as it is stored; every frame is one
+    /// transaction, so a killed build keeps every frame reported. The vocabulary of a new map is
+    /// trained on the first min(n, 32) frames. Frames whose name is already in the map are
+    /// skipped (continuing a build).
+    #[arg(long)]
+    pub online: bool,
+    /// Seed of every random choice (vocabulary, verification) [default: 0].
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl BuildArgs {
+    /// The build config of the flags (unset flags take [`BuildConfig::default`]'s values).
+    pub fn config(&self, camera: String) -> BuildConfig {
+        let d = BuildConfig::default();
+        BuildConfig {
+            camera,
+            verifier: self.verifier.clone().unwrap_or(d.verifier),
+            matcher: self.matcher.clone().unwrap_or(d.matcher),
+            index: self.index.clone().unwrap_or(d.index),
+            similarity: self.similarity.clone().unwrap_or(d.similarity),
+            candidates: self.candidates.unwrap_or(d.candidates),
+            ratio: self.ratio.unwrap_or(d.ratio),
+            seed: self.seed.unwrap_or(d.seed),
+            online: self.online,
+            ..d
+        }
+    }
+}
+
+fn skipped_json(skipped: &[Skipped]) -> Value {
+    json!(
+        skipped
+            .iter()
+            .map(|s| json!({"name": s.name, "reason": s.reason}))
+            .collect::<Vec<_>>()
+    )
+}
+
+fn report_skipped(ctx: &Ctx, skipped: &[Skipped]) {
+    for s in skipped {
+        ctx.say(format!("skipped {}: {}", s.name, s.reason));
+    }
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+/// Runs `topomap build`.
+pub fn run(args: &BuildArgs, ctx: &Ctx) -> Result<Value> {
+    let spec = parse_camera(&args.camera)?;
+    let config = args.config(spec.to_string());
+    let pipeline = Pipeline::new(&config)?;
+    let paths = list_images(&args.images)?;
+    if paths.is_empty() {
+        return Err(Error::new(
+            ErrorKind::NotFound,
+            format!("no image files in {}", args.images.display()),
+        ));
+    }
+    let progress = Progress::new(ctx.quiet);
+    if args.online {
+        run_online(args, ctx, &config, &pipeline, &paths, &progress)
+    } else {
+        run_batch(args, ctx, &config, &pipeline, &paths, &progress)
+    }
+}
+
+fn run_batch(
+    args: &BuildArgs,
+    ctx: &Ctx,
+    config: &BuildConfig,
+    pipeline: &Pipeline,
+    paths: &[PathBuf],
+    progress: &Progress,
+) -> Result<Value> {
+    let map_name = args.map.display().to_string();
+    let t = Instant::now();
+    // Refuse a map that already holds images before any work (and before creating a file).
+    if args.map.exists() {
+        let store = SqliteStore::open_read_only(&args.map)
+            .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+        let n = store.image_count()?;
+        if n > 0 {
+            return Err(Error::new(
+                ErrorKind::InvalidParameter,
+                format!(
+                    "map {map_name} already holds {n} images; a batch build needs a new map file \
+                     (use --online to add images to an online map)"
+                ),
+            ));
+        }
+    }
+    let (extracted, mut skipped) = extract_images(paths, &config.camera, pipeline, progress);
+    report_skipped(ctx, &skipped);
+    if extracted.is_empty() {
+        return Err(Error::new(
+            ErrorKind::NotFound,
+            format!(
+                "no readable images in {} ({} skipped)",
+                args.images.display(),
+                skipped.len()
+            ),
+        ));
+    }
+    let mut store = SqliteStore::open_or_create(&args.map)
+        .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+    let (mut summary, _graph) = build_batch(&mut store, extracted, config, progress)?;
+    skipped.append(&mut summary.skipped);
+    let seconds = t.elapsed().as_secs_f64();
+    ctx.say(format!(
+        "built {map_name}: {} images, {} edges, {} pairs verified, {} skipped, {seconds:.1} s",
+        summary.images,
+        summary.edges,
+        summary.pairs_verified,
+        skipped.len()
+    ));
+    Ok(json!({
+        "images": summary.images,
+        "edges": summary.edges,
+        "pairs_verified": summary.pairs_verified,
+        "seconds": seconds,
+        "skipped": skipped_json(&skipped),
+        "map": map_name,
+        "online": false,
+    }))
+}
+
+fn run_online(
+    args: &BuildArgs,
+    ctx: &Ctx,
+    config: &BuildConfig,
+    pipeline: &Pipeline,
+    paths: &[PathBuf],
+    progress: &Progress,
+) -> Result<Value> {
+    let map_name = args.map.display().to_string();
+    let t = Instant::now();
+    let mut store = SqliteStore::open_or_create(&args.map)
+        .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+    // Continuing: only an online map, with its stored config; frames already in it are skipped.
+    if let Some(text) = store.meta(CONFIG_KEY)? {
+        let stored = BuildConfig::from_json(&text)
+            .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+        if !stored.online {
+            return Err(Error::new(
+                ErrorKind::InvalidParameter,
+                format!(
+                    "map {map_name} was built in batch; --online adds images only to a map built online (use a new map file)"
+                ),
+            ));
+        }
+        ctx.say(format!(
+            "continuing online map {map_name} ({} images) with its stored config",
+            store.image_count()?
+        ));
+    }
+    let known: std::collections::HashSet<String> =
+        store.images()?.into_iter().map(|i| i.name).collect();
+    let mut skipped = Vec::new();
+    let mut todo = Vec::with_capacity(paths.len());
+    for p in paths {
+        let name = file_name(p);
+        if known.contains(&name) {
+            skipped.push(Skipped {
+                name,
+                reason: "already in the map".into(),
+            });
+        } else {
+            todo.push(p.clone());
+        }
+    }
+    report_skipped(ctx, &skipped);
+    let quiet = Progress::new(true);
+    let n_train = todo.len().min(ONLINE_TRAINING_FRAMES);
+    let (first, mut first_skipped) =
+        extract_images(&todo[..n_train], &config.camera, pipeline, progress);
+    report_skipped(ctx, &first_skipped);
+    skipped.append(&mut first_skipped);
+    let training: Vec<&FeatureSet> = first.iter().map(|e| &e.features).collect();
+    let mut builder = OnlineBuilder::new(&mut store, config, &training)
+        .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+    let mut frames = Vec::new();
+    for frame in &first {
+        push_frame(&mut builder, frame, ctx, &mut frames)?;
+    }
+    // The rest in small chunks: extraction in parallel, frames in order.
+    let chunk = rayon::current_num_threads().max(1) * 2;
+    for part in todo[n_train..].chunks(chunk) {
+        let (extracted, mut sk) = extract_images(part, &config.camera, pipeline, &quiet);
+        report_skipped(ctx, &sk);
+        skipped.append(&mut sk);
+        for frame in &extracted {
+            push_frame(&mut builder, frame, ctx, &mut frames)?;
+        }
+    }
+    let pairs_verified = builder.pairs_verified();
+    drop(builder);
+    let images = store.image_count()?;
+    let edges = store.edges()?.len();
+    let seconds = t.elapsed().as_secs_f64();
+    ctx.say(format!(
+        "built {map_name} online: {images} images, {edges} edges, {pairs_verified} pairs verified, {} skipped, {seconds:.1} s",
+        skipped.len()
+    ));
+    Ok(json!({
+        "images": images,
+        "edges": edges,
+        "pairs_verified": pairs_verified,
+        "seconds": seconds,
+        "skipped": skipped_json(&skipped),
+        "map": map_name,
+        "online": true,
+        "frames": frames,
+    }))
+}
+
+fn push_frame(
+    builder: &mut OnlineBuilder<'_>,
+    frame: &Extracted,
+    ctx: &Ctx,
+    frames: &mut Vec<Value>,
+) -> Result<()> {
+    let outcome = builder
+        .push(frame)
+        .map_err(|e| Error::new(e.kind(), format!("frame {}: {}", frame.name, e.message())))?;
+    match outcome {
+        FrameOutcome::Added { id, linked_to } => {
+            ctx.say(match linked_to {
+                Some(p) => format!("added {} as node {id} (linked to {p})", frame.name),
+                None => format!("added {} as node {id}", frame.name),
+            });
+            frames.push(
+                json!({"name": frame.name, "outcome": "added", "node": id, "linked": linked_to}),
+            );
+        }
+        FrameOutcome::Matched {
+            node,
+            similarity,
+            linked_from,
+        } => {
+            ctx.say(match linked_from {
+                Some(p) => format!(
+                    "matched {} to node {node} (S = {similarity:.3}, linked from {p})",
+                    frame.name
+                ),
+                None => format!(
+                    "matched {} to node {node} (S = {similarity:.3})",
+                    frame.name
+                ),
+            });
+            frames.push(
+                json!({"name": frame.name, "outcome": "matched", "node": node,
+                "similarity": similarity, "linked": linked_from}),
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,141 @@
+//! Helpers shared by the commands: opening maps, the similarity graph, names, single-image
+//! feature extraction.
+
+use std::path::Path;
+
+use topomap_features::image_io::{ImageLimits, load_gray_with};
+use topomap_features::sift::SiftExtractor;
+use topomap_geometry::camera::AnyCamera;
+use topomap_geometry::camera_spec::CameraSpec;
+use topomap_map::{ImageRecord, MapStore, NodeId, SqliteStore};
+use topomap_traits::{Error, ErrorKind, FeatureExtractor, FeatureSet, HasErrorKind, Result};
+
+use crate::registry::SimGraph;
+
+/// `e` with `prefix: ` in front of its message (kind kept), unless the message already names
+/// `prefix`'s subject (`subject` is looked for in the message).
+pub fn context(e: Error, prefix: &str, subject: &str) -> Error {
+    if !subject.is_empty() && e.message().contains(subject) {
+        e
+    } else {
+        Error::new(e.kind(), format!("{prefix}: {}", e.message()))
+    }
+}
+
+fn check_exists(path: &Path) -> Result<()> {
+    if !path.exists() {
+        return Err(Error::new(
+            ErrorKind::NotFound,
+            format!("map file {} does not exist", path.display()),
+        ));
+    }
+    Ok(())
+}
+
+/// Opens the map at `path` for reading. Errors name the file (missing, not a map, newer schema).
+pub fn open_read(path: &Path) -> Result<SqliteStore> {
+    check_exists(path)?;
+    let name = path.display().to_string();
+    SqliteStore::open_read_only(path).map_err(|e| context(e, &format!("map {name}"), &name))
+}
+
+/// Opens the map at `path` for reading and writing. Errors as [`open_read`].
+pub fn open_write(path: &Path) -> Result<SqliteStore> {
+    check_exists(path)?;
+    let name = path.display().to_string();
+    SqliteStore::open(path).map_err(|e| context(e, &format!("map {name}"), &name))
+}
+
+/// The images of `store` and its similarity graph: node `i` is image `i` (every image present),
+/// an edge for every stored edge with `S > 0` (finite), weight `S` — the graph
+/// `topomap_map::Map::similarity_graph` gives, without loading features.
+pub fn similarity_graph(store: &dyn MapStore) -> Result<(Vec<ImageRecord>, SimGraph)> {
+    let images = store.images()?;
+    let edges = store.edges()?;
+    let mut graph = SimGraph::with_capacity(images.len(), edges.len());
+    for img in &images {
+        graph.add_node(img.id);
+    }
+    let n = images.len();
+    for e in &edges {
+        if e.similarity > 0.0
+            && e.similarity.is_finite()
+            && (e.a as usize) < n
+            && (e.b as usize) < n
+        {
+            graph.add_edge(
+                petgraph::graph::NodeIndex::new(e.a as usize),
+                petgraph::graph::NodeIndex::new(e.b as usize),
+                e.similarity,
+            );
+        }
+    }
+    Ok((images, graph))
+}
+
+/// The node called `name` among `images`. Errors: `NotFound` naming it and the map.
+pub fn node_named(images: &[ImageRecord], name: &str, map: &Path) -> Result<NodeId> {
+    images
+        .iter()
+        .find(|i| i.name == name)
+        .map(|i| i.id)
+        .ok_or_else(|| {
+            Error::new(
+                ErrorKind::NotFound,
+                format!("no image named '{name}' in map {}", map.display()),
+            )
+        })
+}
+
+/// The name of node `id` (`"#id"` when out of range).
+pub fn name_of(images: &[ImageRecord], id: NodeId) -> String {
+    images
+        .get(id as usize)
+        .map_or_else(|| format!("#{id}"), |i| i.name.clone())
+}
+
+/// One label per node from a stored labeling, if it labels exactly the nodes `0..n`.
+pub fn full_labels(places: Option<Vec<(NodeId, u32)>>, n: usize) -> Option<Vec<u32>> {
+    let places = places?;
+    if places.len() != n
+        || places
+            .iter()
+            .enumerate()
+            .any(|(i, &(id, _))| id as usize != i)
+    {
+        return None;
+    }
+    Some(places.into_iter().map(|(_, l)| l).collect())
+}
+
+/// Whether images of this camera wrap around horizontally (360° panoramas).
+pub fn wraps(spec: &CameraSpec) -> bool {
+    matches!(spec, CameraSpec::Cylindrical { .. } | CameraSpec::Equirect)
+}
+
+/// Loads the image at `path`, makes its camera from `spec` at its size, and extracts its SIFT
+/// features. Errors name the image (unreadable, empty, a camera that does not fit the size).
+pub fn extract_one(
+    path: &Path,
+    spec: &CameraSpec,
+    extractor: &SiftExtractor,
+) -> Result<(FeatureSet, AnyCamera)> {
+    let name = path.display().to_string();
+    let image = load_gray_with(path, &ImageLimits::default())
+        .map_err(|e| context(e, &format!("image {name}"), &name))?
+        .with_horizontal_wrap(wraps(spec));
+    let camera = spec.for_size(image.width(), image.height()).map_err(|e| {
+        let e = crate::camera_arg::geometry_error(e);
+        Error::new(
+            e.kind(),
+            format!(
+                "image {name}: camera {spec} does not fit its size: {}",
+                e.message()
+            ),
+        )
+    })?;
+    let features = extractor
+        .extract(&image)
+        .map_err(|e| context(e, &format!("image {name}"), &name))?;
+    Ok((features, camera))
+}

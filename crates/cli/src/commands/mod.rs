@@ -1,0 +1,13 @@
+//! One module per subcommand; each has its clap `…Args` and a `run(&args, &Ctx) -> Result<Value>`
+//! that prints human text (unless `--json`) and returns the JSON object of the command.
+
+pub mod build;
+pub mod cluster;
+pub mod common;
+pub mod edges;
+pub mod evaluate;
+pub mod export;
+pub mod localize;
+pub mod plan;
+pub mod reduce;
+pub mod relpose;

@@ -1,0 +1,149 @@
+//! The crash test: SIGKILL the online builder mid-run; the map opens and holds every image that
+//! was reported as added, and a second run continues it.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::os::unix::process::ExitStatusExt;
+use std::process::{Command, Stdio};
+
+use common::*;
+use topomap_map::{Map, MapStore, SqliteStore};
+use topomap_sim::pose::Pose2;
+
+/// One pose in each room of the office and three far apart in the corridor.
+const SPOTS: [[f64; 2]; 10] = [
+    [3.0, 4.5],
+    [9.0, -2.5],
+    [15.0, 4.5],
+    [1.5, 1.0],
+    [3.0, -2.5],
+    [9.0, 4.5],
+    [16.5, 1.0],
+    [15.0, -2.5],
+    [9.0, 1.0],
+    [4.5, 5.5],
+];
+/// Look-alike buildings with their own textures, so that frames rarely match and most are added.
+const WORLDS: u64 = 4;
+
+#[test]
+fn killed_online_build_keeps_every_reported_image() {
+    let t = std::time::Instant::now();
+    let tmp = TempDir::new("crash");
+    let dir = tmp.path().join("frames");
+    std::fs::create_dir_all(&dir).unwrap();
+    let worlds: Vec<_> = (0..WORLDS).map(|s| office_variant(s + 1, 64.0)).collect();
+    let n_frames = WORLDS as usize * SPOTS.len();
+    for i in 0..n_frames {
+        let (w, spot) = (i % WORLDS as usize, SPOTS[i / WORLDS as usize]);
+        let pose = Pose2::new(spot[0], spot[1], 0.37 * i as f64 - 3.0);
+        render_to(&worlds[w], &pose, &dir.join(format!("frame{i:03}.png")));
+    }
+    eprintln!(
+        "worlds and frames rendered in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    let map = tmp.path().join("map.sqlite");
+    let spec = panorama_spec();
+    let args = [
+        "--quiet",
+        "build",
+        "--online",
+        "--images",
+        s(&dir),
+        "--camera",
+        &spec,
+        "--map",
+        s(&map),
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_topomap"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let mut added = Vec::new();
+    let mut lines = 0;
+    for line in BufReader::new(stdout).lines() {
+        let line = line.unwrap();
+        lines += 1;
+        if let Some(rest) = line.strip_prefix("added ") {
+            added.push(rest.split(" as node ").next().unwrap().to_string());
+            if added.len() == 10 {
+                break;
+            }
+        }
+    }
+    eprintln!(
+        "{} added of {lines} frames at {:.1} s",
+        added.len(),
+        t.elapsed().as_secs_f64()
+    );
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.signal(),
+        Some(9),
+        "killed mid-run after {lines} lines: {status:?}"
+    );
+    assert_eq!(
+        added.len(),
+        10,
+        "ten frames were added before the kill ({lines} lines)"
+    );
+
+    let store = SqliteStore::open_read_only(&map).unwrap();
+    let names: Vec<String> = store
+        .images()
+        .unwrap()
+        .into_iter()
+        .map(|i| i.name)
+        .collect();
+    for a in &added {
+        assert!(
+            names.contains(a),
+            "{a} was reported as added but is not in the map {names:?}"
+        );
+    }
+    assert!(
+        names.len() < n_frames,
+        "the build was stopped before the end"
+    );
+    let loaded = Map::load(&store).unwrap();
+    assert_eq!(loaded.len(), names.len());
+    assert!(
+        store.edges().unwrap().len() + 1 >= names.len().min(2),
+        "links were stored"
+    );
+    drop(store);
+
+    // A second run continues the map: the frames already in it are skipped, the rest processed.
+    let v = topomap_json(&args[1..]);
+    let skipped: Vec<&str> = v["skipped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    for a in &added {
+        assert!(
+            skipped.contains(&a.as_str()),
+            "{a} should be skipped on the second run: {v}"
+        );
+    }
+    let frames = v["frames"].as_array().unwrap();
+    assert_eq!(frames.len() + skipped.len(), n_frames, "{v}");
+    eprintln!(
+        "continued in {:.1} s: {}",
+        t.elapsed().as_secs_f64(),
+        v["images"]
+    );
+    let store = SqliteStore::open_read_only(&map).unwrap();
+    assert_eq!(
+        store.image_count().unwrap(),
+        v["images"].as_u64().unwrap() as usize
+    );
+}
