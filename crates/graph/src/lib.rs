@@ -12,4 +12,5 @@ pub mod cds;
 pub mod cluster;
 pub mod hier;
 pub mod plan;
+pub mod registry;
 pub mod similarity;

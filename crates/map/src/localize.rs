@@ -1,13 +1,21 @@
 //! Global localization of a new image: index shortlist → verification → best node and
 //! similarity, in the whole map or among a subset (a reduced map); its place by majority vote.
-#![allow(unused_variables)]
+//!
+//! Method: the map's image index proposes a shortlist (filtered by `among` / `exclude` before the
+//! top `candidates` are taken; `exclude` through [`ImageIndex::query_excluding`](topomap_traits::ImageIndex::query_excluding)), each candidate is matched and verified with the map's pipeline
+//! ([`evaluate_pair`] with the query as image `a`, seed [`pair_seed`]`(seed, n, node)` where `n`
+//! is the number of map images — the id the query would get), scored with the map's similarity
+//! and stored σ_global; the best node is the highest `S > 0`, ties to the lower id. The place is
+//! the majority vote ([`assign_by_vote`], weight 1) of the candidates with `S > 0`.
 
+use rayon::prelude::*;
 use serde::Serialize;
-use topomap_traits::{CameraModel, FeatureSet, Outcome, Result};
+use topomap_graph::build::{ImageInput, evaluate_pair, pair_seed};
+use topomap_graph::cluster::assign_by_vote;
+use topomap_traits::{CameraModel, Error, FeatureSet, Outcome, Result};
 
 use crate::map::Map;
 use crate::store::NodeId;
-use crate::todo_err;
 
 /// Parameters of [`localize`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,6 +69,26 @@ pub struct Localization {
 /// Localizes `features` (seen by `camera`) in `map`: the index shortlist restricted to `among`
 /// (all nodes when `None`) and without `exclude`, each candidate verified with the map's
 /// pipeline; `labels` (one per node) gives the place vote.
+///
+/// A query without features, or no candidate left after filtering, gives a localization without
+/// a node (not an error).
+///
+/// Errors: `labels` whose length is not the number of images, `among` naming a node outside the
+/// map (`InvalidParameter`); a non-finite keypoint (`NonFinite`); index, matcher, verifier and
+/// similarity errors (e.g. a measure that needs σ_global on a map without one).
+///
+/// Complexity: one index query plus `candidates` matchings and verifications (in parallel).
+///
+/// ```no_run
+/// use topomap_map::{Map, SqliteStore, localize::{localize, LocalizeParams}};
+/// # fn demo(query: &topomap_traits::FeatureSet) -> topomap_traits::Result<()> {
+/// let store = SqliteStore::open_read_only(std::path::Path::new("map.sqlite"))?;
+/// let map = Map::load(&store)?;
+/// let camera = map.camera(0).unwrap(); // the query's camera: here the same as image 0's
+/// let found = localize(&map, query, camera, None, None, None, &LocalizeParams::default())?;
+/// println!("{:?} S = {}", found.node.map(|n| map.name(n)), found.similarity);
+/// # Ok(()) }
+/// ```
 pub fn localize(
     map: &Map,
     features: &FeatureSet,
@@ -70,5 +98,137 @@ pub fn localize(
     labels: Option<&[u32]>,
     params: &LocalizeParams,
 ) -> Result<Localization> {
-    Err(todo_err("localize"))
+    let n = map.len();
+    if let Some(l) = labels
+        && l.len() != n
+    {
+        return Err(Error::invalid(format!(
+            "labels hold {} entries, the map has {n} images",
+            l.len()
+        )));
+    }
+    if let Some(bad) = among.and_then(|a| a.iter().find(|&&id| id as usize >= n)) {
+        return Err(Error::invalid(format!(
+            "node {bad} is outside the map's 0..{n}"
+        )));
+    }
+    if let Some(k) = features
+        .keypoints()
+        .iter()
+        .position(|k| !(k.x.is_finite() && k.y.is_finite()))
+    {
+        return Err(Error::non_finite(format!(
+            "query keypoint {k} has a non-finite position"
+        )));
+    }
+    let empty = Localization {
+        node: None,
+        similarity: 0.0,
+        inliers: 0,
+        cluster: None,
+        candidates: Vec::new(),
+    };
+    if n == 0 || features.is_empty() {
+        return Ok(empty);
+    }
+    let want = if params.candidates == 0 {
+        n
+    } else {
+        params.candidates.min(n)
+    };
+    let mut allowed: Option<Vec<bool>> = None;
+    if let Some(a) = among {
+        let mut mask = vec![false; n];
+        for &id in a {
+            if let Some(m) = mask.get_mut(id as usize) {
+                *m = true;
+            }
+        }
+        allowed = Some(mask);
+    }
+    let keep = |id: u64| -> bool {
+        id < n as u64
+            && exclude.is_none_or(|x| u64::from(x) != id)
+            && allowed
+                .as_ref()
+                .is_none_or(|m| m.get(id as usize).copied().unwrap_or(false))
+    };
+    // Restricted to a subset: rank the whole index, so the subset's best are not cut off. An
+    // excluded node is excluded by the index itself (`query_excluding`), so that indexes voting
+    // with nearest descriptors are not swamped by its stored copy of the query.
+    let k = if among.is_some() { n } else { want };
+    let ranked = match exclude {
+        Some(x) => map.index.query_excluding(features, k, u64::from(x))?,
+        None => map.index.query(features, k)?,
+    };
+    let shortlist: Vec<(NodeId, f32)> = ranked
+        .into_iter()
+        .filter(|c| keep(c.image))
+        .take(want)
+        .map(|c| (c.image as NodeId, c.score))
+        .collect();
+    if shortlist.is_empty() {
+        return Ok(empty);
+    }
+
+    let query = ImageInput::with_camera(features, camera);
+    let matching = map.config.match_params();
+    let similarity = &*map.pipeline.similarity;
+    let sigma = map.config.sigma_global;
+    let verified: Vec<Result<CandidateMatch>> = shortlist
+        .par_iter()
+        .map(|&(node, score)| {
+            let (Some(f), Some(c)) = (map.features.get(node as usize), map.camera(node)) else {
+                return Err(Error::invalid(format!("node {node} outside the map")));
+            };
+            let target = ImageInput::with_camera(f, c);
+            let record = evaluate_pair(
+                (n, &query),
+                (node as usize, &target),
+                &*map.pipeline.matcher,
+                &*map.pipeline.verifier,
+                &matching,
+                Some(similarity),
+                pair_seed(params.seed, n, node as usize),
+            )?;
+            let s = if similarity.needs_sigma_global() && sigma.is_none() {
+                return Err(Error::invalid(format!(
+                    "the similarity {:?} needs the map's σ_global, which the map does not hold",
+                    similarity.name()
+                )));
+            } else {
+                similarity.similarity(&record.evidence(sigma))?
+            };
+            let s = if s.is_finite() && s > 0.0 { s } else { 0.0 };
+            Ok(CandidateMatch {
+                node,
+                score,
+                similarity: s,
+                inliers: record.n_inliers() as u32,
+                outcome: record.verification.as_ref().map(|v| v.outcome),
+            })
+        })
+        .collect();
+    let mut candidates = verified.into_iter().collect::<Result<Vec<_>>>()?;
+    candidates.sort_by(|x, y| {
+        y.similarity
+            .total_cmp(&x.similarity)
+            .then(x.node.cmp(&y.node))
+    });
+    let best = candidates.first().filter(|c| c.similarity > 0.0);
+    let cluster = labels.and_then(|l| {
+        let links: Vec<(usize, f64)> = candidates
+            .iter()
+            .filter(|c| c.similarity > 0.0)
+            .map(|c| (c.node as usize, 1.0))
+            .collect();
+        assign_by_vote(l, &links)
+    });
+    Ok(Localization {
+        node: best.map(|c| c.node),
+        similarity: best.map_or(0.0, |c| c.similarity),
+        inliers: best.map_or(0, |c| c.inliers),
+        cluster,
+        candidates,
+    })
 }

@@ -1,15 +1,15 @@
 //! A map loaded for queries: images, features, cameras, edges, config, pipeline and image index.
-#![allow(unused_variables)]
 
 use std::sync::Arc;
 
-use petgraph::graph::UnGraph;
+use petgraph::graph::{NodeIndex, UnGraph};
 use topomap_geometry::camera::AnyCamera;
-use topomap_traits::{FeatureSet, ImageIndex, Result};
+use topomap_graph::build::ImageInput;
+use topomap_traits::{CameraModel, Error, ErrorKind, FeatureSet, ImageIndex, Outcome, Result};
 
-use crate::config::{BuildConfig, Pipeline};
+use crate::config::{BuildConfig, CONFIG_KEY, Pipeline};
+use crate::index::load_index;
 use crate::store::{EdgeRecord, ImageRecord, MapStore, NodeId};
-use crate::todo_err;
 
 /// A map in memory. Node `i` of its graphs is image `i`.
 #[derive(Clone)]
@@ -45,8 +45,81 @@ impl Map {
     ///
     /// Errors: a store without a build config or with undecodable data (`CorruptData`), store
     /// errors.
+    ///
+    /// Complexity: decoding every feature set and refilling the index (one quantization per
+    /// stored descriptor).
     pub fn load(store: &dyn MapStore) -> Result<Map> {
-        Err(todo_err("Map::load"))
+        let corrupt = |m: String| Error::new(ErrorKind::CorruptData, m);
+        let text = store
+            .meta(CONFIG_KEY)?
+            .ok_or_else(|| corrupt("the map has no build config (an unfinished build?)".into()))?;
+        let config = BuildConfig::from_json(&text)?;
+        let pipeline = Pipeline::new(&config).map_err(|e| {
+            corrupt(format!(
+                "the map's build config is invalid: {}",
+                e.message()
+            ))
+        })?;
+        let images = store.images()?;
+        if let Some((i, im)) = images
+            .iter()
+            .enumerate()
+            .find(|(i, im)| im.id as usize != *i)
+        {
+            return Err(corrupt(format!(
+                "image ids are not dense: position {i} holds id {}",
+                im.id
+            )));
+        }
+        let mut features = Vec::with_capacity(images.len());
+        for im in &images {
+            features.push(store.features(im.id)?);
+        }
+        let cameras = cameras_of(&images)?;
+        let edges = store.edges()?;
+        let n = images.len() as u32;
+        if let Some(e) = edges.iter().find(|e| e.a >= e.b || e.b >= n) {
+            return Err(corrupt(format!(
+                "edge ({}, {}) is not a pair a < b of images in 0..{n}",
+                e.a, e.b
+            )));
+        }
+        let index = load_index(&config, &features, store)?;
+        Ok(Map {
+            images,
+            features,
+            cameras,
+            edges,
+            config,
+            pipeline,
+            index,
+        })
+    }
+
+    /// The camera of image `id`, if it exists.
+    pub fn camera(&self, id: NodeId) -> Option<&dyn CameraModel> {
+        self.cameras.get(id as usize).map(AnyCamera::as_dyn)
+    }
+
+    /// The images as inputs of [`topomap_graph::build`] (features with their cameras), by id.
+    pub fn image_inputs(&self) -> Vec<ImageInput<'_>> {
+        self.features
+            .iter()
+            .zip(&self.cameras)
+            .map(|(f, c)| ImageInput::with_camera(f, c.as_dyn()))
+            .collect()
+    }
+
+    /// The nodes linked to `id` by an edge with `S > 0`, with their similarities, by id.
+    pub fn neighbours(&self, id: NodeId) -> Vec<(NodeId, f64)> {
+        let mut out: Vec<(NodeId, f64)> = self
+            .edges
+            .iter()
+            .filter(|e| e.similarity > 0.0 && (e.a == id || e.b == id))
+            .map(|e| (if e.a == id { e.b } else { e.a }, e.similarity))
+            .collect();
+        out.sort_by_key(|p| p.0);
+        out
     }
 
     /// Number of images.
@@ -72,11 +145,70 @@ impl Map {
     /// The graph of all edges with `S > 0`, weight `S` (what reducers, clusterers and planners
     /// read).
     pub fn similarity_graph(&self) -> UnGraph<u32, f64> {
-        UnGraph::new_undirected()
+        self.graph_of(|e| e.similarity > 0.0)
     }
 
     /// The graph of the edges a robot can steer along: verified, with a relative pose.
     pub fn posed_similarity_graph(&self) -> UnGraph<u32, f64> {
-        UnGraph::new_undirected()
+        self.graph_of(|e| {
+            e.similarity > 0.0 && e.outcome == Some(Outcome::Verified) && e.pose.is_some()
+        })
     }
+
+    fn graph_of(&self, keep: impl Fn(&EdgeRecord) -> bool) -> UnGraph<u32, f64> {
+        let n = self.images.len();
+        let mut g = UnGraph::with_capacity(n, self.edges.len());
+        for i in 0..n {
+            g.add_node(i as u32);
+        }
+        for e in self.edges.iter().filter(|e| keep(e)) {
+            if (e.a as usize) < n && (e.b as usize) < n && e.a != e.b {
+                g.add_edge(
+                    NodeIndex::new(e.a as usize),
+                    NodeIndex::new(e.b as usize),
+                    e.similarity,
+                );
+            }
+        }
+        g
+    }
+}
+
+/// The camera of every image: its spec at its size (specs parsed once per distinct text).
+///
+/// Errors: a spec that does not parse or does not fit the image size (`CorruptData`, naming the
+/// image).
+pub fn cameras_of(images: &[ImageRecord]) -> Result<Vec<AnyCamera>> {
+    let mut out: Vec<AnyCamera> = Vec::with_capacity(images.len());
+    let mut last: Option<(String, u32, u32, AnyCamera)> = None;
+    for im in images {
+        if let Some((spec, w, h, cam)) = &last
+            && *spec == im.camera
+            && (*w, *h) == (im.width, im.height)
+        {
+            out.push(cam.clone());
+            continue;
+        }
+        let cam = camera_for(&im.camera, im.width, im.height).map_err(|e| {
+            Error::new(
+                ErrorKind::CorruptData,
+                format!("image {:?}: {}", im.name, e.message()),
+            )
+        })?;
+        last = Some((im.camera.clone(), im.width, im.height, cam.clone()));
+        out.push(cam);
+    }
+    Ok(out)
+}
+
+/// The camera of spec text `spec` for an image of `width × height` pixels.
+///
+/// Errors: `InvalidParameter` for a spec that does not parse or a size it does not accept.
+pub fn camera_for(spec: &str, width: u32, height: u32) -> Result<AnyCamera> {
+    let parsed = spec
+        .parse::<topomap_geometry::camera_spec::CameraSpec>()
+        .map_err(|e| Error::invalid(format!("camera spec {spec:?}: {e}")))?;
+    parsed
+        .for_size(width, height)
+        .map_err(|e| Error::invalid(format!("camera spec {spec:?} at {width}×{height}: {e}")))
 }

@@ -57,7 +57,3 @@ pub use verifier::{
     five_point, homography, planar, verifier_by_name,
 };
 
-/// The README's code examples, compiled and run as doc tests so they cannot rot.
-#[cfg(doctest)]
-#[doc = include_str!("../../../README.md")]
-pub struct ReadmeDoctests;

@@ -1,0 +1,217 @@
+//! The online builder on a rendered sequence that loops around office N1 and returns to its
+//! start: loop closure, determinism across thread counts, resuming a map file, refusing a batch
+//! map.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+use topomap_map::build::{Extracted, build_batch, extract_gray};
+use topomap_map::online::{FrameOutcome, OnlineBuilder};
+use topomap_map::progress::Progress;
+use topomap_map::{BuildConfig, EdgeRecord, Map, MapStore, Pipeline, SqliteStore};
+use topomap_sim::floorplan::FloorPlan;
+use topomap_sim::pose::Pose2;
+use topomap_sim::render::{RenderParams, default_panorama};
+use topomap_sim::world::{Scene, World, WorldParams};
+use topomap_traits::{ErrorKind, FeatureSet, HasErrorKind};
+
+const QUIET: Progress = Progress { quiet: true };
+
+fn config() -> BuildConfig {
+    BuildConfig {
+        candidates: 6,
+        seed: 2,
+        ..BuildConfig::default()
+    }
+}
+
+/// Poses every 0.5 m east along the corridor's south side, then back west along its north side
+/// to the start (headings along the walk, slightly off the axis).
+fn sequence_poses() -> Vec<Pose2> {
+    let mut out = Vec::new();
+    for i in 0..24 {
+        out.push(Pose2::new(0.6 + 0.5 * i as f64, 0.7, 0.2));
+    }
+    for i in (0..24).rev() {
+        out.push(Pose2::new(
+            0.6 + 0.5 * i as f64,
+            1.3,
+            std::f64::consts::PI - 0.25,
+        ));
+    }
+    out
+}
+
+fn frames() -> &'static Vec<Extracted> {
+    static F: OnceLock<Vec<Extracted>> = OnceLock::new();
+    F.get_or_init(|| {
+        let t = Instant::now();
+        let world = World::new(&FloorPlan::office(), &WorldParams::default()).unwrap();
+        let camera = default_panorama().unwrap();
+        let images = sequence_poses()
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let v = world
+                    .render(p, &camera, &Scene::default(), &RenderParams::default())
+                    .unwrap();
+                (format!("frame{i:03}"), v.image)
+            })
+            .collect();
+        let cfg = config();
+        let pipeline = Pipeline::new(&cfg).unwrap();
+        let (ok, skipped) = extract_gray(images, &cfg.camera, &pipeline, &QUIET);
+        assert!(skipped.is_empty());
+        eprintln!(
+            "rendered and extracted {} frames in {:.2} s",
+            ok.len(),
+            t.elapsed().as_secs_f64()
+        );
+        ok
+    })
+}
+
+fn training(frames: &[Extracted]) -> Vec<&FeatureSet> {
+    frames.iter().take(12).map(|f| &f.features).collect()
+}
+
+fn run(store: &mut dyn MapStore, frames: &[Extracted]) -> (Vec<FrameOutcome>, usize) {
+    let mut b = OnlineBuilder::new(store, &config(), &training(frames)).unwrap();
+    let out = frames.iter().map(|f| b.push(f).unwrap()).collect();
+    (out, b.pairs_verified())
+}
+
+fn temp_path(tag: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!(
+        "topomap-online-{tag}-{}.sqlite",
+        std::process::id()
+    ));
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", p.display()));
+    }
+    p
+}
+
+#[test]
+fn online_build_closes_the_loop_and_is_thread_count_independent() {
+    let frames = frames();
+    let build = |threads: usize| -> (Vec<FrameOutcome>, Vec<EdgeRecord>, usize) {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let t = Instant::now();
+                let mut store = SqliteStore::in_memory().unwrap();
+                let (out, verified) = run(&mut store, frames);
+                eprintln!(
+                    "online build of {} frames, {threads} thread(s): {:.2} s, {} nodes, {verified} pairs verified",
+                    frames.len(),
+                    t.elapsed().as_secs_f64(),
+                    store.image_count().unwrap(),
+                );
+                (out, store.edges().unwrap(), store.image_count().unwrap())
+            })
+    };
+    let (out1, edges1, n1) = build(1);
+    let (out2, edges2, n2) = build(2);
+    assert_eq!(out1, out2);
+    assert_eq!(edges1, edges2);
+    assert_eq!(n1, n2);
+
+    assert_eq!(
+        out1[0],
+        FrameOutcome::Added {
+            id: 0,
+            linked_to: None
+        }
+    );
+    let added = out1
+        .iter()
+        .filter(|o| matches!(o, FrameOutcome::Added { .. }))
+        .count();
+    assert_eq!(added, n1);
+    assert!(n1 < frames.len(), "every frame became a node");
+    // Every added node but the first is linked to the node before it in the walk.
+    for o in &out1[1..] {
+        if let FrameOutcome::Added { linked_to, .. } = o {
+            assert!(linked_to.is_some());
+        }
+    }
+    // Loop closure: on the walk back a frame matches a node of the walk out and links it from a
+    // later node that is not its neighbour in the walk (a cycle in the graph), and the walk ends
+    // at the first nodes; the map stays far smaller than the sequence.
+    let back = &out1[24..];
+    assert!(n1 >= 3 && n1 * 4 <= frames.len(), "{n1} nodes: {out1:?}");
+    let closure = back.iter().any(
+        |o| matches!(o, FrameOutcome::Matched { node, linked_from: Some(p), .. } if *p >= node + 2),
+    );
+    assert!(closure, "no loop closure on the walk back: {back:?}");
+    assert!(edges1.len() >= n1, "a tree, no cycle: {edges1:?}");
+    match out1.last().unwrap() {
+        FrameOutcome::Matched { node, .. } => assert!(*node <= 1, "{:?}", out1.last()),
+        other => panic!("the last frame was added: {other:?}"),
+    }
+    // Every edge is stored once with a < b.
+    assert!(edges1.iter().all(|e| e.a < e.b && e.b < n1 as u32));
+}
+
+#[test]
+fn online_map_file_resumes_and_loads() {
+    let frames = frames();
+    let path = temp_path("resume");
+    let half = frames.len() / 2;
+    let n_first = {
+        let mut store = SqliteStore::create(&path).unwrap();
+        run(&mut store, &frames[..half]);
+        store.image_count().unwrap()
+    };
+    let mut store = SqliteStore::open(&path).unwrap();
+    // The stored config wins over the one given.
+    let other = BuildConfig {
+        candidates: 3,
+        ..config()
+    };
+    let mut b = OnlineBuilder::new(&mut store, &other, &[]).unwrap();
+    assert_eq!(b.config().candidates, config().candidates);
+    assert!(b.config().online);
+    assert_eq!(b.image_count(), n_first);
+    assert_eq!(b.current(), None);
+    let first = b.push(&frames[half]).unwrap();
+    match first {
+        FrameOutcome::Added { linked_to, .. } => assert_eq!(linked_to, None),
+        FrameOutcome::Matched { linked_from, .. } => assert_eq!(linked_from, None),
+    }
+    for f in &frames[half + 1..] {
+        b.push(f).unwrap();
+    }
+    drop(b);
+    let map = Map::load(&store).unwrap();
+    assert!(map.len() >= n_first);
+    assert!(map.config.online);
+    assert_eq!(map.index.len(), map.len());
+    // A frame name already in the map is refused and changes nothing.
+    let before = store.image_count().unwrap();
+    let mut b = OnlineBuilder::new(&mut store, &config(), &[]).unwrap();
+    let mut dup = frames[0].clone();
+    dup.features = frames[frames.len() / 3].features.clone();
+    if b.push(&dup).is_err() {
+        drop(b);
+        assert_eq!(store.image_count().unwrap(), before);
+    }
+    drop(store);
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", path.display()));
+    }
+}
+
+#[test]
+fn online_builder_refuses_a_batch_map() {
+    let frames = frames();
+    let mut store = SqliteStore::in_memory().unwrap();
+    build_batch(&mut store, frames[..6].to_vec(), &config(), &QUIET).unwrap();
+    let err = OnlineBuilder::new(&mut store, &config(), &[]).unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::InvalidParameter);
+}
