@@ -947,64 +947,6 @@ fn two_writers_wait_for_each_other_and_keep_ids_dense() {
     assert!(images.iter().enumerate().all(|(i, r)| r.id as usize == i));
 }
 
-/// Insert rates (printed; run with `--ignored --nocapture`; never asserted).
-#[test]
-#[ignore = "measurement, not a test"]
-fn insert_rate_report() {
-    let path = temp_path("rate");
-    let f = features(1000, 40);
-    let names: Vec<String> = (0..500).map(|i| format!("{i:04}.png")).collect();
-    let mut store = SqliteStore::create(&path).expect("create");
-    let t = std::time::Instant::now();
-    let images: Vec<NewImage<'_>> = names[..250].iter().map(|n| image(n, &f)).collect();
-    store.add_images(&images).expect("batch");
-    let batch = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    for (i, n) in names[250..].iter().enumerate() {
-        let id = 250 + i as u32;
-        store
-            .add_image(&image(n, &f), &[sequence(id - 1, id)])
-            .expect("add");
-    }
-    let single = t.elapsed().as_secs_f64();
-    let edges: Vec<EdgeRecord> = (0..500u32)
-        .flat_map(|a| (a + 1..(a + 41).min(500)).map(move |b| pair(a, b, 0.3)))
-        .collect();
-    let t = std::time::Instant::now();
-    store.put_edges(&edges).expect("edges");
-    let put = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    let back = store.edges().expect("edges");
-    let read_edges = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    let imgs = store.images().expect("images");
-    let read_images = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    for r in &imgs {
-        store.features(r.id).expect("features");
-    }
-    let read_features = t.elapsed().as_secs_f64();
-    drop(store);
-    let t = std::time::Instant::now();
-    let _store = SqliteStore::open(&path).expect("open");
-    let open = t.elapsed().as_secs_f64();
-    let size = std::fs::metadata(&path).expect("size").len();
-    println!(
-        "add_images: {:.0} images/s (1000 features each); add_image+link: {:.0} /s; \
-         put_edges: {:.0} edges/s ({} edges); edges(): {:.0} edges/s; images(): {:.1} ms; \
-         features(): {:.0} /s; open with quick_check of {:.1} MB: {:.1} ms",
-        250.0 / batch,
-        250.0 / single,
-        edges.len() as f64 / put,
-        back.len(),
-        back.len() as f64 / read_edges,
-        read_images * 1e3,
-        imgs.len() as f64 / read_features,
-        size as f64 / 1e6,
-        open * 1e3
-    );
-}
-
 fn outcome_of(i: u8) -> Option<Outcome> {
     match i % 6 {
         0 => None,

@@ -1,0 +1,219 @@
+//! The map store and the map's queries: SQLite insertion and read rates
+//! (`topomap_map::SqliteStore`), global localization and the leave-one-out CDS evaluation on a
+//! rendered map of the office's corridor and two offices.
+//!
+//! Store: 100 images of 1000 features each (a 152 KB blob per image) in one `add_images`
+//! transaction into a new file; one image plus its link per transaction (the online builder's
+//! unit); 10 000 edges in one `put_edges`; reading them back. Map: 80 survey panoramas
+//! (vocabulary-tree shortlist of 12, planar verifier, inlier ratio), then `localize` of a new
+//! view and `evaluate::loo_cds` over all 80 images. Run:
+//! `cargo bench -p topomap-benches --bench map`.
+
+#![allow(clippy::expect_used)] // bench setup: failing loudly is intended
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{BatchSize, Criterion, Throughput};
+use nalgebra::{Rotation3, Unit, Vector3};
+use topomap_conformance::descriptors::uniform;
+use topomap_map::build::{build_batch, extract_gray};
+use topomap_map::evaluate::{EvalParams, loo_cds};
+use topomap_map::localize::{LocalizeParams, localize};
+use topomap_map::progress::Progress;
+use topomap_map::{
+    BuildConfig, EdgeKind, EdgeRecord, Map, MapStore, NewImage, Pipeline, SqliteStore,
+};
+use topomap_sim::floorplan::FloorPlan;
+use topomap_sim::pose::Pose2;
+use topomap_sim::render::{RenderParams, default_panorama};
+use topomap_sim::survey::survey_poses;
+use topomap_sim::world::{Scene, World, WorldParams};
+use topomap_traits::{FeatureExtractor, FeatureSet, Keypoint, Outcome, RelativePose};
+
+fn features(n: usize, seed: u64) -> FeatureSet {
+    let kp = (0..n)
+        .map(|i| Keypoint {
+            x: i as f32 * 0.7,
+            y: (i % 256) as f32,
+            scale: 1.6,
+            orientation: 0.1,
+            response: 0.03,
+            octave: 0,
+        })
+        .collect();
+    FeatureSet::new(kp, uniform(n, seed)).expect("feature set")
+}
+
+fn temp(tag: &str, i: usize) -> PathBuf {
+    let p = std::env::temp_dir().join(format!(
+        "topomap-bench-{tag}-{}-{i}.sqlite",
+        std::process::id()
+    ));
+    for s in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{s}", p.display()));
+    }
+    p
+}
+
+fn edge(a: u32, b: u32) -> EdgeRecord {
+    EdgeRecord {
+        a,
+        b,
+        similarity: 0.3,
+        tentative: 200,
+        inliers: 120,
+        outcome: Some(Outcome::Verified),
+        pose: Some(RelativePose {
+            rotation: Rotation3::from_axis_angle(&Vector3::y_axis(), 0.3),
+            translation: Unit::new_normalize(Vector3::new(0.2, 0.0, 1.0)),
+        }),
+        kind: EdgeKind::Pair,
+    }
+}
+
+fn image<'a>(name: &'a str, features: &'a FeatureSet) -> NewImage<'a> {
+    NewImage {
+        name,
+        camera: "cylindrical:f=163",
+        width: 1024,
+        height: 256,
+        features,
+    }
+}
+
+fn store_benches(c: &mut Criterion) {
+    let f = features(1000, 7);
+    let names: Vec<String> = (0..1000).map(|i| format!("{i:04}.png")).collect();
+    let mut g = c.benchmark_group("store");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(100));
+    let mut k = 0;
+    g.bench_function("add_images_100_in_one_transaction", |b| {
+        b.iter_batched(
+            || {
+                k += 1;
+                let p = temp("batch", k);
+                (SqliteStore::create(&p).expect("create"), p)
+            },
+            |(mut store, p)| {
+                let imgs: Vec<NewImage<'_>> = names[..100].iter().map(|n| image(n, &f)).collect();
+                store.add_images(&imgs).expect("add");
+                drop(store);
+                let _ = std::fs::remove_file(p);
+            },
+            BatchSize::PerIteration,
+        )
+    });
+    g.throughput(Throughput::Elements(1));
+    let p = temp("single", 0);
+    let mut store = SqliteStore::create(&p).expect("create");
+    store.add_images(&[image("seed.png", &f)]).expect("first");
+    let mut i = 0usize;
+    g.bench_function("add_image_with_link_one_transaction", |b| {
+        b.iter(|| {
+            i += 1;
+            let id = store.image_count().expect("count") as u32;
+            store
+                .add_image(&image(&format!("f{i}.png"), &f), &[edge(id - 1, id)])
+                .expect("add");
+        })
+    });
+    drop(store);
+    let edges: Vec<EdgeRecord> = (0..250u32)
+        .flat_map(|a| (a + 1..a + 41).map(move |b| edge(a, b)))
+        .collect();
+    let p2 = temp("edges", 0);
+    let mut store = SqliteStore::create(&p2).expect("create");
+    let imgs: Vec<NewImage<'_>> = names[..290].iter().map(|n| image(n, &f)).collect();
+    store.add_images(&imgs).expect("images");
+    g.throughput(Throughput::Elements(edges.len() as u64));
+    g.bench_function("put_edges_10000", |b| {
+        b.iter(|| store.put_edges(black_box(&edges)).expect("edges"))
+    });
+    g.bench_function("edges_read_10000", |b| {
+        b.iter(|| black_box(store.edges().expect("edges")).len())
+    });
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("features_read_one", |b| {
+        b.iter(|| black_box(store.features(17).expect("features")).len())
+    });
+    g.finish();
+    drop(store);
+    for q in [p, p2] {
+        for s in ["", "-wal", "-shm"] {
+            let _ = std::fs::remove_file(format!("{}{s}", q.display()));
+        }
+    }
+}
+
+fn map_benches(c: &mut Criterion) {
+    let plan = FloorPlan::office();
+    let world = World::new(&plan, &WorldParams::default()).expect("world");
+    let camera = default_panorama().expect("camera");
+    let poses: Vec<Pose2> = survey_poses(&plan, 1.0, 0.4, Some(3))
+        .expect("survey")
+        .into_iter()
+        .map(|p| p.pose)
+        .filter(|p| p.x < 12.0 && p.y > -0.5)
+        .take(80)
+        .collect();
+    let render = |p: &Pose2| {
+        world
+            .render(p, &camera, &Scene::default(), &RenderParams::default())
+            .expect("render")
+            .image
+    };
+    let images = poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (format!("{i:03}.png"), render(p)))
+        .collect();
+    let config = BuildConfig {
+        camera: "cylindrical:f=162.97466172610083".into(),
+        seed: 1,
+        ..BuildConfig::default()
+    };
+    let pipeline = Pipeline::new(&config).expect("pipeline");
+    let quiet = Progress::new(true);
+    let (extracted, _) = extract_gray(images, &config.camera, &pipeline, &quiet);
+    let mut store = SqliteStore::in_memory().expect("store");
+    build_batch(&mut store, extracted, &config, &quiet).expect("build");
+    let map = Map::load(&store).expect("load");
+    let query = pipeline
+        .extractor
+        .extract(&render(&Pose2::new(4.3, 1.2, 0.7)))
+        .expect("sift");
+    let mut g = c.benchmark_group("map");
+    g.sample_size(10);
+    g.bench_function(format!("localize_view_in_{}_images", map.len()), |b| {
+        b.iter(|| {
+            localize(
+                &map,
+                &query,
+                map.cameras[0].as_dyn(),
+                None,
+                None,
+                None,
+                &LocalizeParams::default(),
+            )
+            .expect("localize")
+            .node
+        })
+    });
+    g.bench_function(format!("loo_cds_{}_images", map.len()), |b| {
+        b.iter(|| {
+            loo_cds(&map, None, &EvalParams::default(), &quiet)
+                .expect("loo")
+                .localized
+        })
+    });
+    g.finish();
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    store_benches(&mut c);
+    map_benches(&mut c);
+    c.final_summary();
+}
