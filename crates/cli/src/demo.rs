@@ -21,6 +21,7 @@ use std::time::Instant;
 use petgraph::visit::EdgeRef;
 use serde::Serialize;
 use topomap_geometry::camera_spec::CameraSpec;
+use topomap_graph::build::{BuildParams, CandidatePairs, ImageInput, build_appearance_graph_with};
 use topomap_graph::cluster::{NormalizedCut, adjusted_rand_index};
 use topomap_graph::registry::reducer_by_name;
 use topomap_graph::similarity::Appearance;
@@ -81,6 +82,7 @@ struct Timings {
     render: f64,
     build: f64,
     reduce_cluster: f64,
+    look_alike: f64,
     evaluate: f64,
     navigate: f64,
     pictures: f64,
@@ -98,6 +100,9 @@ struct Report {
     edges_geometric: usize,
     cross_room_edges_appearance_only: usize,
     cross_room_edges_geometric: usize,
+    shared_poster_edges_appearance_only: usize,
+    shared_poster_edges_geometric: usize,
+    look_alike: LookAlike,
     cds_size: usize,
     clusters: usize,
     ncut: f64,
@@ -197,7 +202,6 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
     let (summary, graph): (BuildSummary, _) =
         build_batch(&mut store, extracted, &config, &progress)?;
     let appearance = graph.rescore(&Appearance::default(), None)?;
-    timings.build = t.elapsed().as_secs_f64();
     let room_of: Vec<usize> = poses.iter().map(|p| p.room).collect();
     let cross = |g: &petgraph::graph::UnGraph<u32, _>| {
         g.edge_references()
@@ -206,10 +210,26 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
     };
     let cross_room_appearance = cross(&appearance.graph);
     let cross_room_geometric = cross(&graph.graph);
+    // Perceptual aliasing: edges between two different rooms that hang the same posters.
+    let posters: Vec<u32> = plan.rooms.iter().map(|r| r.poster_set).collect();
+    let aliased = |g: &petgraph::graph::UnGraph<u32, _>| {
+        g.edge_references()
+            .filter(|e| {
+                let (a, b) = (room_of[e.source().index()], room_of[e.target().index()]);
+                a != b && posters.get(a).is_some_and(|p| Some(p) == posters.get(b))
+            })
+            .count()
+    };
+    let aliased_appearance = aliased(&appearance.graph);
+    let aliased_geometric = aliased(&graph.graph);
+    timings.build = t.elapsed().as_secs_f64();
 
     // Reduce and cluster.
     let t = Instant::now();
     let map = Map::load(&store)?;
+    let t_alias = Instant::now();
+    let look_alike = look_alike_pairs(&map, &room_of, &posters, &config)?;
+    timings.look_alike = t_alias.elapsed().as_secs_f64();
     let g = map.similarity_graph();
     let reducer = reducer_by_name("greedy-pruned")?;
     let kept: Vec<u32> = reducer
@@ -230,7 +250,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
     let rooms_u32: Vec<u32> = room_of.iter().map(|&r| r as u32).collect();
     let ari = adjusted_rand_index(&labels, &rooms_u32)?;
     let purity = purity(&labels, &rooms_u32);
-    timings.reduce_cluster = t.elapsed().as_secs_f64();
+    timings.reduce_cluster = t.elapsed().as_secs_f64() - timings.look_alike;
 
     // Leave-one-out evaluations against the simulator's truth.
     say("leave-one-out localization against the CDS, cluster vote, headings…");
@@ -417,6 +437,9 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         edges_geometric: graph.graph.edge_count(),
         cross_room_edges_appearance_only: cross_room_appearance,
         cross_room_edges_geometric: cross_room_geometric,
+        shared_poster_edges_appearance_only: aliased_appearance,
+        shared_poster_edges_geometric: aliased_geometric,
+        look_alike,
         cds_size: kept.len(),
         clusters: clustering.k,
         ncut: clustering.ncut,
@@ -444,6 +467,61 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         println!("wrote {} files to {}", report.files.len(), out.display());
     }
     Ok(value)
+}
+
+/// Every image pair between two rooms with the same posters, matched and verified whatever the
+/// shortlist says: the perceptual-aliasing experiment of the hierarchical-map paper.
+#[derive(Debug, Clone, Serialize)]
+struct LookAlike {
+    /// Pairs evaluated.
+    pairs: usize,
+    /// Pairs the appearance-only measure links (≥ 9 ratio-test matches).
+    appearance_edges: usize,
+    /// Pairs the map's geometric measure links.
+    geometric_edges: usize,
+}
+
+fn look_alike_pairs(
+    map: &Map,
+    room_of: &[usize],
+    posters: &[u32],
+    config: &BuildConfig,
+) -> Result<LookAlike> {
+    let mut pairs = Vec::new();
+    for a in 0..room_of.len() {
+        for b in a + 1..room_of.len() {
+            let (ra, rb) = (room_of[a], room_of[b]);
+            if ra != rb && posters.get(ra).is_some_and(|p| Some(p) == posters.get(rb)) {
+                pairs.push((a, b));
+            }
+        }
+    }
+    let inputs: Vec<ImageInput<'_>> = map
+        .features
+        .iter()
+        .zip(&map.cameras)
+        .map(|(f, c)| ImageInput::with_camera(f, c.as_dyn()))
+        .collect();
+    let params = BuildParams {
+        matching: config.match_params(),
+        seed: config.seed,
+        sigma_global: map.config.sigma_global,
+        skip_hopeless: false,
+    };
+    let geometric = build_appearance_graph_with(
+        &inputs,
+        &CandidatePairs::Given(&pairs),
+        &*map.pipeline.matcher,
+        &*map.pipeline.verifier,
+        &*map.pipeline.similarity,
+        &params,
+    )?;
+    let appearance = geometric.rescore(&Appearance::default(), None)?;
+    Ok(LookAlike {
+        pairs: pairs.len(),
+        appearance_edges: appearance.graph.edge_count(),
+        geometric_edges: geometric.graph.edge_count(),
+    })
 }
 
 /// The name of survey image `i`.
@@ -521,8 +599,19 @@ fn markdown(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "| edges between different rooms, appearance only → with geometry | {} → {} | — |",
+        "| edges between different rooms (most through doors), appearance only → with geometry | {} → {} | — |",
         r.cross_room_edges_appearance_only, r.cross_room_edges_geometric
+    );
+    let _ = writeln!(
+        s,
+        "| map edges between the two offices with the same posters (N1–S3), appearance only → with geometry | {} → {} | — |",
+        r.shared_poster_edges_appearance_only, r.shared_poster_edges_geometric
+    );
+    let l = &r.look_alike;
+    let _ = writeln!(
+        s,
+        "| all {} N1–S3 pairs forced through matching and verification: linked by appearance → by geometry | {} → {} | aliasing removed by the geometric constraint |",
+        l.pairs, l.appearance_edges, l.geometric_edges
     );
     let _ = writeln!(
         s,
@@ -603,9 +692,17 @@ fn markdown(r: &Report) -> String {
     let t = &r.timings;
     let _ = writeln!(
         s,
-        "\nSeconds: world {:.1}, render {:.1}, map {:.1}, reduce + cluster {:.2}, evaluate {:.1}, \
-         navigate {:.1}, pictures {:.2}; total {:.1}.",
-        t.world, t.render, t.build, t.reduce_cluster, t.evaluate, t.navigate, t.pictures, t.total
+        "\nSeconds: world {:.1}, render {:.1}, map {:.1}, look-alike pairs {:.1}, reduce + cluster \
+         {:.2}, evaluate {:.1}, navigate {:.1}, pictures {:.2}; total {:.1}.",
+        t.world,
+        t.render,
+        t.build,
+        t.look_alike,
+        t.reduce_cluster,
+        t.evaluate,
+        t.navigate,
+        t.pictures,
+        t.total
     );
     let _ = writeln!(
         s,

@@ -184,6 +184,12 @@ impl CameraSpec {
         })
     }
 
+    /// Whether images of this camera wrap around horizontally (360° panoramas: the cylindrical and
+    /// equirectangular models), so that features are extracted across the seam.
+    pub fn wraps_horizontally(&self) -> bool {
+        matches!(self, CameraSpec::Cylindrical { .. } | CameraSpec::Equirect)
+    }
+
     /// The model name of the spec (`pinhole`, `cylindrical`, `equirect`).
     pub fn model(&self) -> &'static str {
         match self {
@@ -199,7 +205,8 @@ impl FromStr for CameraSpec {
 
     /// Parses the grammar of the module docs; errors quote the spec and name the bad part.
     fn from_str(spec: &str) -> Result<Self, Self::Err> {
-        let fail = |msg: String| GeometryError::InvalidParameter(format!("camera spec '{spec}': {msg}"));
+        let fail =
+            |msg: String| GeometryError::InvalidParameter(format!("camera spec '{spec}': {msg}"));
         let (model, rest) = match spec.split_once(':') {
             Some((m, r)) => (m.trim(), r.trim()),
             None => (spec.trim(), ""),
@@ -294,7 +301,11 @@ mod tests {
             assert_eq!(spec.to_string().parse::<CameraSpec>().unwrap(), spec, "{s}");
             spec.for_size(640, 480).unwrap();
         }
-        let e = "equirect".parse::<CameraSpec>().unwrap().for_size(1024, 512).unwrap();
+        let e = "equirect"
+            .parse::<CameraSpec>()
+            .unwrap()
+            .for_size(1024, 512)
+            .unwrap();
         let fwd = e.bearing(Point2::new(511.5, 255.5)).unwrap();
         assert!((fwd.into_inner() - Vector3::z()).norm() < 1e-12);
         let top = e.bearing(Point2::new(511.5, 0.0)).unwrap();
@@ -306,8 +317,14 @@ mod tests {
         for (s, needle) in [
             ("fisheye:f=1", "unknown camera model 'fisheye'"),
             ("pinhole:fx=500,fy=500,cx=320", "missing cy"),
-            ("pinhole:fx=a,fy=500,cx=320,cy=1", "value of fx, 'a', is not a number"),
-            ("pinhole:fx=-5,fy=500,cx=320,cy=1", "fx and fy must be positive"),
+            (
+                "pinhole:fx=a,fy=500,cx=320,cy=1",
+                "value of fx, 'a', is not a number",
+            ),
+            (
+                "pinhole:fx=-5,fy=500,cx=320,cy=1",
+                "fx and fy must be positive",
+            ),
             ("cylindrical:f=163,zz=1", "unknown field 'zz'"),
             ("cylindrical:f=163,f=2", "given twice"),
             ("cylindrical:163", "'163' is not key=value"),

@@ -186,8 +186,7 @@ fn extract_one(
             "camera {camera:?} does not fit {width}×{height}: {e}"
         ))
     })?;
-    let wraps = matches!(spec, CameraSpec::Cylindrical { .. } | CameraSpec::Equirect);
-    let img = img.with_horizontal_wrap(wraps);
+    let img = img.with_horizontal_wrap(spec.wraps_horizontally());
     let features = pipeline
         .extractor
         .extract(&img)

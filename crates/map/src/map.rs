@@ -156,22 +156,36 @@ impl Map {
     }
 
     fn graph_of(&self, keep: impl Fn(&EdgeRecord) -> bool) -> UnGraph<u32, f64> {
-        let n = self.images.len();
-        let mut g = UnGraph::with_capacity(n, self.edges.len());
-        for i in 0..n {
-            g.add_node(i as u32);
-        }
-        for e in self.edges.iter().filter(|e| keep(e)) {
-            if (e.a as usize) < n && (e.b as usize) < n && e.a != e.b {
-                g.add_edge(
-                    NodeIndex::new(e.a as usize),
-                    NodeIndex::new(e.b as usize),
-                    e.similarity,
-                );
-            }
-        }
-        g
+        graph_of(self.images.len(), &self.edges, keep)
     }
+}
+
+/// The similarity graph of `n` images and their stored `edges` without loading a [`Map`]: node
+/// `i` is image `i` (every image present), an edge for every edge with a finite `S > 0`, weight
+/// `S` — the same graph as [`Map::similarity_graph`]. Edges naming an image `≥ n` are skipped.
+pub fn similarity_graph_of(n: usize, edges: &[EdgeRecord]) -> UnGraph<u32, f64> {
+    graph_of(n, edges, |e| e.similarity > 0.0)
+}
+
+fn graph_of(
+    n: usize,
+    edges: &[EdgeRecord],
+    keep: impl Fn(&EdgeRecord) -> bool,
+) -> UnGraph<u32, f64> {
+    let mut g = UnGraph::with_capacity(n, edges.len());
+    for i in 0..n {
+        g.add_node(i as u32);
+    }
+    for e in edges.iter().filter(|e| keep(e) && e.similarity.is_finite()) {
+        if (e.a as usize) < n && (e.b as usize) < n && e.a != e.b {
+            g.add_edge(
+                NodeIndex::new(e.a as usize),
+                NodeIndex::new(e.b as usize),
+                e.similarity,
+            );
+        }
+    }
+    g
 }
 
 /// The camera of every image: its spec at its size (specs parsed once per distinct text).

@@ -46,30 +46,12 @@ pub fn open_write(path: &Path) -> Result<SqliteStore> {
     SqliteStore::open(path).map_err(|e| context(e, &format!("map {name}"), &name))
 }
 
-/// The images of `store` and its similarity graph: node `i` is image `i` (every image present),
-/// an edge for every stored edge with `S > 0` (finite), weight `S` — the graph
-/// `topomap_map::Map::similarity_graph` gives, without loading features.
+/// The images of `store` and its similarity graph (`topomap_map::map::similarity_graph_of`: node
+/// `i` is image `i`, an edge for every stored edge with `S > 0`, weight `S` — the graph
+/// `Map::similarity_graph` gives, without loading features).
 pub fn similarity_graph(store: &dyn MapStore) -> Result<(Vec<ImageRecord>, SimGraph)> {
     let images = store.images()?;
-    let edges = store.edges()?;
-    let mut graph = SimGraph::with_capacity(images.len(), edges.len());
-    for img in &images {
-        graph.add_node(img.id);
-    }
-    let n = images.len();
-    for e in &edges {
-        if e.similarity > 0.0
-            && e.similarity.is_finite()
-            && (e.a as usize) < n
-            && (e.b as usize) < n
-        {
-            graph.add_edge(
-                petgraph::graph::NodeIndex::new(e.a as usize),
-                petgraph::graph::NodeIndex::new(e.b as usize),
-                e.similarity,
-            );
-        }
-    }
+    let graph = topomap_map::map::similarity_graph_of(images.len(), &store.edges()?);
     Ok((images, graph))
 }
 
@@ -108,11 +90,6 @@ pub fn full_labels(places: Option<Vec<(NodeId, u32)>>, n: usize) -> Option<Vec<u
     Some(places.into_iter().map(|(_, l)| l).collect())
 }
 
-/// Whether images of this camera wrap around horizontally (360° panoramas).
-pub fn wraps(spec: &CameraSpec) -> bool {
-    matches!(spec, CameraSpec::Cylindrical { .. } | CameraSpec::Equirect)
-}
-
 /// Loads the image at `path`, makes its camera from `spec` at its size, and extracts its SIFT
 /// features. Errors name the image (unreadable, empty, a camera that does not fit the size).
 pub fn extract_one(
@@ -123,7 +100,7 @@ pub fn extract_one(
     let name = path.display().to_string();
     let image = load_gray_with(path, &ImageLimits::default())
         .map_err(|e| context(e, &format!("image {name}"), &name))?
-        .with_horizontal_wrap(wraps(spec));
+        .with_horizontal_wrap(spec.wraps_horizontally());
     let camera = spec.for_size(image.width(), image.height()).map_err(|e| {
         let e = crate::camera_arg::geometry_error(e);
         Error::new(
