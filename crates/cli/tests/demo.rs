@@ -60,6 +60,20 @@ fn demo_writes_its_report_map_and_pictures_and_reproduces_the_papers() {
         r["cross_room_edges_geometric"].as_u64().unwrap()
             < r["cross_room_edges_appearance_only"].as_u64().unwrap()
     );
+    assert_eq!(
+        r["shared_poster_edges_geometric"], 0,
+        "no map edge between look-alike rooms"
+    );
+    let l = &r["look_alike"];
+    assert!(l["pairs"].as_u64().unwrap() > 500, "{l}");
+    assert!(
+        l["appearance_edges"].as_u64().unwrap() * 2 > l["pairs"].as_u64().unwrap(),
+        "appearance alone links most look-alike pairs: {l}"
+    );
+    assert_eq!(
+        l["geometric_edges"], 0,
+        "the geometric constraint links none: {l}"
+    );
     assert!(
         kept.len() * 4 < n,
         "the CDS keeps a small part: {}",
