@@ -652,8 +652,8 @@ fn markdown(r: &Report) -> String {
     if let Some(h) = &e.headings {
         let _ = writeln!(
             s,
-            "| heading error of the map's edges (σ, median, max) | {:.3}, {:.4}, {:.3} rad over {} edges | σ = 0.31 rad |",
-            h.sigma, h.median, h.max, h.count
+            "| heading error of the map's verified edges: σ, median; over 0.5 rad | {:.3}, {:.4} rad; {} of {} (max {:.2}) | σ = 0.31 rad |",
+            h.sigma, h.median, h.gross, h.count, h.max
         );
     }
     let arrived = r.navigation.iter().filter(|n| n.arrived).count();

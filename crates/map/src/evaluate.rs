@@ -153,7 +153,12 @@ pub struct HeadingStats {
     pub sigma: f64,
     /// Largest absolute error.
     pub max: f64,
+    /// Edges whose absolute error exceeds [`GROSS_HEADING_ERROR`].
+    pub gross: usize,
 }
+
+/// A heading error above this many radians counts as gross in [`HeadingStats::gross`].
+pub const GROSS_HEADING_ERROR: f64 = 0.5;
 
 /// Edges against the truth positions and rooms.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -372,6 +377,7 @@ pub fn headings(map: &Map, truth: &[Option<&TruthPose>]) -> Option<HeadingStats>
         rms: (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt(),
         sigma: 1.4826 * median(&dev),
         max: abs.iter().copied().fold(0.0, f64::max),
+        gross: abs.iter().filter(|&&e| e > GROSS_HEADING_ERROR).count(),
     })
 }
 
