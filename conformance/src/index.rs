@@ -2,7 +2,8 @@
 //! contract, a seeded synthetic image [`Collection`], and the
 //! [`index_conformance!`](crate::index_conformance) macro that turns them into tests.
 //!
-//! Properties: a stored image queried with its own features ranks first; insertion order does not
+//! Properties: a stored image queried with its own features ranks first, and queried while
+//! excluded it finds its neighbours; insertion order does not
 //! change the results (scores equal within 1e-5 relative); removed images never come back; results
 //! are sorted by descending score, ties by ascending id, at most `k` long; inserting an existing id
 //! is an error; correspondences index real features; queries running on other threads while one
@@ -304,6 +305,50 @@ pub fn removed_never_return(
     Ok(())
 }
 
+/// [`ImageIndex::query_excluding`]: a stored image queried with its own features and excluded
+/// never comes back, the result is well formed, and its best candidate is one of the image's
+/// neighbours along the collection's path (within two steps) — an index whose stored copy of the
+/// query absorbs the votes finds nothing else.
+pub fn excluding_finds_neighbours_not_itself(
+    index: &dyn ImageIndex<Sift>,
+    collection: &Collection,
+) -> Result<(), TestCaseError> {
+    insert_all(index, &collection.images)?;
+    let ids: Vec<ImageId> = collection.images.iter().map(|(id, _)| *id).collect();
+    for (i, (id, f)) in collection.images.iter().enumerate() {
+        let out = guard(index.name(), "query_excluding", || {
+            index.query_excluding(f, 3, *id)
+        })?;
+        check_well_formed(&out, 3, f, collection)?;
+        if out.iter().any(|c| c.image == *id) {
+            return fail(format!(
+                "{}: query_excluding({id}) returned {id}",
+                index.name()
+            ));
+        }
+        let Some(best) = out.first() else {
+            return fail(format!(
+                "{}: query_excluding({id}) found no other image; its neighbours share most of its \
+                 features",
+                index.name()
+            ));
+        };
+        let j = ids
+            .iter()
+            .position(|x| *x == best.image)
+            .unwrap_or(usize::MAX);
+        if j.abs_diff(i) > 2 {
+            return fail(format!(
+                "{}: query_excluding({id}) ranks image {} ({} steps away) first",
+                index.name(),
+                best.image,
+                j.abs_diff(i)
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Results are sorted and at most `k` long for k = 0, 1, 3 and more than stored; an empty query
 /// gives a well-formed (possibly empty) result, not a panic.
 pub fn sorted_and_bounded(
@@ -549,6 +594,11 @@ macro_rules! index_conformance {
             #[test]
             fn self_query_ranks_first() -> ::core::result::Result<(), $crate::proptest::test_runner::TestCaseError> {
                 $crate::index::self_query_ranks_first(&($make)(collection()), collection())
+            }
+
+            #[test]
+            fn excluding_finds_neighbours_not_itself() -> ::core::result::Result<(), $crate::proptest::test_runner::TestCaseError> {
+                $crate::index::excluding_finds_neighbours_not_itself(&($make)(collection()), collection())
             }
 
             #[test]
