@@ -367,7 +367,6 @@ impl ImageIndex<Sift> for KdTreeIndex {
         self.query_impl(features, k, Some(exclude))
     }
 
-
     fn len(&self) -> usize {
         self.read().map_or(0, |g| g.images.len())
     }

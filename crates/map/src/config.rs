@@ -159,12 +159,7 @@ impl Pipeline {
             }
         };
         let verifier: Arc<dyn Verifier> = topomap_robust::verifier_by_name(&config.verifier)
-            .map_err(|e| {
-                invalid(format!(
-                    "{e}; known: {:?}",
-                    topomap_robust::VERIFIER_NAMES
-                ))
-            })?
+            .map_err(|e| invalid(format!("{e}; known: {:?}", topomap_robust::VERIFIER_NAMES)))?
             .into();
         let similarity: Arc<dyn Similarity> = similarity_by_name(&config.similarity)
             .map_err(|e| invalid(e.message().to_string()))?
@@ -177,4 +172,3 @@ impl Pipeline {
         })
     }
 }
-

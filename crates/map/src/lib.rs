@@ -39,5 +39,8 @@ pub use store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId};
 /// The error for not-yet-built parts (removed once every module is filled in).
 #[allow(dead_code)]
 pub(crate) fn todo_err(what: &str) -> topomap_traits::Error {
-    topomap_traits::Error::new(topomap_traits::ErrorKind::Unsupported, format!("{what}: not built yet"))
+    topomap_traits::Error::new(
+        topomap_traits::ErrorKind::Unsupported,
+        format!("{what}: not built yet"),
+    )
 }

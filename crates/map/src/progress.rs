@@ -22,9 +22,9 @@ impl Progress {
             return ProgressBar::hidden();
         }
         let bar = ProgressBar::new(len);
-        if let Ok(style) =
-            ProgressStyle::with_template("{msg:>12} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}")
-        {
+        if let Ok(style) = ProgressStyle::with_template(
+            "{msg:>12} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}",
+        ) {
             bar.set_style(style.progress_chars("=> "));
         }
         bar.set_message(message.to_string());

@@ -215,4 +215,3 @@ fn loo_cds_localizes_most_left_out_images_and_is_thread_count_independent() {
     assert!(one.localized * 10 >= one.total * 8, "{one:?}");
     assert_eq!(one.localized + one.failures.len(), one.total);
 }
-

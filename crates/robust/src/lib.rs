@@ -56,4 +56,3 @@ pub use verifier::{
     RansacVerifier, ScoreKind, VERIFIER_NAMES, VerifierParams, eight_point, eight_point_essential,
     five_point, homography, planar, verifier_by_name,
 };
-
