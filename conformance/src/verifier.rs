@@ -237,6 +237,10 @@ pub enum ModelError {
 /// correspondences.
 pub fn model_error(model: &TwoViewModel, scene: &Scene) -> Result<ModelError, String> {
     match model.kind {
+        ModelKind::Rotation => Err(
+            "a rotation model (pure rotation) has no translation to compare with the scene's pose"
+                .to_string(),
+        ),
         ModelKind::Essential | ModelKind::PlanarEssential => {
             let pose = model.pose.as_ref().ok_or_else(|| {
                 format!(

@@ -280,6 +280,11 @@ pub enum ModelKind {
     PlanarEssential,
     /// Homography on pixels: `p_B ∝ H p_A`.
     Homography,
+    /// A rotation of bearings, `b_B = R b_A` (the matrix is `R`): the model of a pure rotation,
+    /// with no baseline, so no translation and no pose. Verifiers on bearings report it (with
+    /// [`Outcome::PureRotation`]) when no sample gives an epipolar model because a rotation
+    /// explains the correspondences exactly.
+    Rotation,
 }
 
 /// A two-view model estimated by a verifier: the 3×3 matrix, its kind and, for calibrated models, the

@@ -8,12 +8,12 @@ use topomap_geometry::{
     planar::PlanarFourPoint,
 };
 use topomap_traits::{
-    Correspondences, MinimalSolver, ModelKind, Outcome, Space, Verification, Verifier,
+    Correspondences, MinimalSolver, ModelKind, Outcome, Space, TwoViewModel, Verification, Verifier,
 };
 
 use crate::{
     RobustError,
-    degeneracy::{is_planar, is_pure_rotation, on_one_line},
+    degeneracy::{RotationOnly, is_planar, is_pure_rotation, on_one_line},
     mestimator::{HuberParams, irls_huber},
     ransac::{RansacParams, adaptive_iterations, check_data, ransac, score_all},
 };
@@ -206,7 +206,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
         let n = data.len();
         let out = ransac(solver, data, ransac_params, seed)?;
         let Some(mut model) = out.model else {
-            return Ok(Verification::degenerate(n, out.iterations));
+            return self.rotation_or_degenerate(data, ransac_params, seed, out.iterations);
         };
         let t2 = out.threshold_sq;
         // RANSAC's residuals and score stand unless the M-estimator moves the model.
@@ -263,6 +263,54 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             score,
             iterations: out.iterations,
             outcome,
+        })
+    }
+}
+
+impl<S: MinimalSolver> RansacVerifier<S> {
+    /// No sample gave an epipolar model. On bearings that is what an exact pure rotation does (the
+    /// epipolar constraint then holds for every translation, so the minimal systems lose rank):
+    /// when degeneracy detection is on and one rotation explains at least the degeneracy fraction
+    /// and the minimum number of correspondences, report it as [`Outcome::PureRotation`] with a
+    /// [`ModelKind::Rotation`] model; otherwise [`Outcome::Degenerate`].
+    fn rotation_or_degenerate(
+        &self,
+        data: &Correspondences,
+        ransac_params: &RansacParams,
+        seed: u64,
+        iterations: usize,
+    ) -> Result<Verification, RobustError> {
+        let n = data.len();
+        if !self.params.detect_degeneracy || data.bearings().is_none() || n < 2 {
+            return Ok(Verification::degenerate(n, iterations));
+        }
+        let rot = ransac(
+            &RotationOnly,
+            data,
+            ransac_params,
+            seed ^ DEGENERACY_SEED_SALT,
+        )?;
+        let Some(r) = rot.model else {
+            return Ok(Verification::degenerate(n, iterations));
+        };
+        let count = rot.inliers.iter().filter(|&&x| x).count();
+        if count < self.params.min_inliers
+            || (count as f64) < self.params.degeneracy_fraction * n as f64
+        {
+            return Ok(Verification::degenerate(n, iterations));
+        }
+        let to_px = 1.0 / data.angular_resolution().unwrap_or(1.0);
+        Ok(Verification {
+            model: Some(TwoViewModel {
+                kind: ModelKind::Rotation,
+                matrix: *r.matrix(),
+                pose: None,
+            }),
+            inliers: rot.inliers,
+            residuals: rot.residuals_sq.iter().map(|x| x.sqrt() * to_px).collect(),
+            score: count as f64,
+            iterations: iterations + rot.iterations,
+            outcome: Outcome::PureRotation,
         })
     }
 }
@@ -372,6 +420,51 @@ pub fn verifier_by_name(name: &str) -> Result<Box<dyn Verifier>, RobustError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_exact_pure_rotation_is_named_with_its_rotation_not_degenerate() {
+        use nalgebra::{Rotation3, Vector3};
+        use rand::{Rng, SeedableRng};
+        // Noise-free bearings rotated about the vertical axis (a panorama turned on the spot; at
+        // exactly π the rendered image is a column shift, so the matches are exact): every
+        // translation satisfies the epipolar constraint and the minimal systems lose rank.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let a: Vec<Vector3<f64>> = (0..200)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-1.0..1.0),
+                )
+            })
+            .collect();
+        for angle in [std::f64::consts::PI, 1.0, -0.3] {
+            let r = Rotation3::from_axis_angle(&Vector3::y_axis(), angle);
+            let mut b: Vec<Vector3<f64>> = a.iter().map(|x| r * x).collect();
+            // 10 % outliers.
+            for x in b.iter_mut().step_by(10) {
+                *x = Vector3::new(x.z, -x.y, x.x + 0.5);
+            }
+            let data = Correspondences::from_bearings(a.clone(), b, 0.006).unwrap();
+            let verifiers: [Box<dyn Verifier>; 2] = [Box::new(planar()), Box::new(five_point())];
+            for v in &verifiers {
+                let out = v.verify(&data, 7).unwrap();
+                assert_eq!(
+                    out.outcome,
+                    Outcome::PureRotation,
+                    "{} at {angle}",
+                    v.name()
+                );
+                let model = out.model.as_ref().unwrap();
+                if model.kind == ModelKind::Rotation {
+                    let err = (model.matrix - r.matrix()).norm(); // (angle_to is NaN near identity)
+                    assert!(err < 1e-9, "{} at {angle}: rotation off by {err}", v.name());
+                    assert!(model.pose.is_none());
+                    assert_eq!(out.n_inliers(), 180, "{} at {angle}", v.name());
+                }
+            }
+        }
+    }
 
     #[test]
     fn at_least_finds_models_with_enough_inliers_and_cuts_hopeless_searches_short() {

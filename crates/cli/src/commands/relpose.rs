@@ -65,6 +65,7 @@ pub fn model_name(kind: ModelKind) -> &'static str {
         ModelKind::Essential => "essential",
         ModelKind::PlanarEssential => "planar-essential",
         ModelKind::Homography => "homography",
+        ModelKind::Rotation => "rotation",
     }
 }
 
