@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Coverage-guided fuzzing on the stable toolchain (no cargo-fuzz / nightly needed): builds the
 # targets with sanitizer-coverage instrumentation and runs libFuzzer on one of them.
-#   fuzz/run.sh verify_arbitrary 300     # target, seconds
+#   fuzz/run.sh verify_arbitrary 300     # target, seconds (MAX_LEN=131072 for the map_open target: its seed map is 72 KB)
 set -euo pipefail
 cd "$(dirname "$0")"
 target=${1:-verify_arbitrary}
@@ -13,5 +13,5 @@ RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
     cargo build --release --target "$triple" --target-dir target/cov --bin "$target"
 cargo run --release -q --bin make_seeds   # valid seeds for the loader targets
 mkdir -p "corpus/$target"
-"./target/cov/$triple/release/$target" "corpus/$target" -max_total_time="$seconds" -max_len=4096 \
+"./target/cov/$triple/release/$target" "corpus/$target" -max_total_time="$seconds" -max_len="${MAX_LEN:-4096}" \
     -rss_limit_mb=4096

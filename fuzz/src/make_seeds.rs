@@ -32,5 +32,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all("corpus/vocabtree_load")?;
     std::fs::write("corpus/vocabtree_load/index", index.to_bytes()?)?;
     std::fs::write("corpus/vocabtree_load/vocabulary", vocab.to_bytes())?;
+
+    // A small map: two images, one edge, an exhaustive-index config (no training blob needed).
+    use topomap_map::{BuildConfig, EdgeKind, EdgeRecord, MapStore, NewImage, SqliteStore};
+    std::fs::create_dir_all("corpus/map_open")?;
+    let path = std::path::Path::new("corpus/map_open/seed");
+    if !path.exists() {
+        let mut store = SqliteStore::create(path)?;
+        let image = |name| NewImage {
+            name,
+            camera: "cylindrical:f=163",
+            width: 1024,
+            height: 256,
+            features: &set,
+        };
+        store.add_images(&[image("a.png"), image("b.png")])?;
+        store.put_edges(&[EdgeRecord {
+            a: 0,
+            b: 1,
+            similarity: 0.4,
+            tentative: 3,
+            inliers: 3,
+            outcome: None,
+            pose: None,
+            kind: EdgeKind::Pair,
+        }])?;
+        let config = BuildConfig { index: "exhaustive".into(), ..BuildConfig::default() };
+        store.set_meta(topomap_map::config::CONFIG_KEY, &config.to_json())?;
+    }
     Ok(())
 }
