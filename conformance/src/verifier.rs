@@ -280,7 +280,7 @@ pub fn model_error(model: &TwoViewModel, scene: &Scene) -> Result<ModelError, St
 }
 
 /// Precision and recall of `found` against the scene's truth (see
-/// [`precision_recall`](crate::scene::precision_recall)).
+/// [`precision_recall`]).
 pub fn precision_recall_of(found: &[bool], scene: &Scene) -> (f64, f64) {
     precision_recall(found, &scene.is_inlier)
 }

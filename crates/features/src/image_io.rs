@@ -1,5 +1,5 @@
 //! Loading images (PNG, JPEG, PGM/PPM, TIFF) through the `image` crate into
-//! [`GrayImage`](topomap_traits::GrayImage) (`f32` intensities in `[0, 1]`), and saving grey images
+//! [`GrayImage`] (`f32` intensities in `[0, 1]`), and saving grey images
 //! as 8-bit PNG.
 //!
 //! # Conversion to grey

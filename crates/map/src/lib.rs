@@ -3,11 +3,11 @@
 //! The map store, batch and online map building, global localization and the seed papers'
 //! evaluations.
 //!
-//! - [`store`]: the [`MapStore`](store::MapStore) trait and what a map holds;
+//! - [`store`]: the [`MapStore`] trait and what a map holds;
 //!   [`sqlite`]: the SQLite file backend (WAL mode, one transaction per insertion, schema
 //!   versions with migrations).
-//! - [`config`]: the [`BuildConfig`](config::BuildConfig) stored in every map and the
-//!   [`Pipeline`](config::Pipeline) of components it names.
+//! - [`config`]: the [`BuildConfig`] stored in every map and the
+//!   [`Pipeline`] of components it names.
 //! - [`build`]: batch building from an unordered image collection; [`online`]: the
 //!   image-collections paper's online builder for sequences.
 //! - [`map`]: a map loaded for queries (features, cameras, graph, image index);
