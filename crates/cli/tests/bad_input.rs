@@ -101,6 +101,40 @@ fn bad_inputs_are_reported_and_lose_nothing() {
         &[s(&map), "batch"],
     );
     assert_eq!(std::fs::read(&map).unwrap(), before);
+    // A bad online match threshold is named before anything is written; without --online it is
+    // refused by the argument parser.
+    let thr = tmp.path().join("threshold.sqlite");
+    topomap_fails(
+        &[
+            "build",
+            "--online",
+            "--match-similarity",
+            "-0.5",
+            "--images",
+            s(&dir),
+            "--camera",
+            &spec,
+            "--map",
+            s(&thr),
+        ],
+        &["match_similarity", "-0.5"],
+    );
+    assert!(!thr.exists());
+    let out = topomap(&[
+        "build",
+        "--match-similarity",
+        "0.2",
+        "--images",
+        s(&dir),
+        "--camera",
+        &spec,
+        "--map",
+        s(&thr),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--online"), "{err}");
+    assert!(!thr.exists());
     // Bad camera specs, as strings and as files, name the spec or the file and the field.
     let fresh = tmp.path().join("fresh.sqlite");
     topomap_fails(

@@ -47,6 +47,13 @@ pub struct BuildConfig {
     pub vocab_depth: u32,
     /// σ_global of the map in pixels (estimated in batch builds when the measure needs it).
     pub sigma_global: Option<f64>,
+    /// Online builds only: a frame **matches** a map node when its similarity to it is at least
+    /// this (in the units of the similarity measure). `None`: any `S > 0`, the image-collections
+    /// paper's rule (a verified link is a match), which keeps a densely sampled sequence to a few
+    /// nodes; a threshold makes the map denser (a frame that only weakly sees the map becomes a
+    /// node). Must be finite and positive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub match_similarity: Option<f64>,
 }
 
 impl Default for BuildConfig {
@@ -66,6 +73,7 @@ impl Default for BuildConfig {
             vocab_branching: 10,
             vocab_depth: 4,
             sigma_global: None,
+            match_similarity: None,
         }
     }
 }
@@ -75,6 +83,18 @@ impl BuildConfig {
     /// list the known names.
     pub fn check(&self) -> Result<()> {
         self.camera_spec()?;
+        if let Some(t) = self.match_similarity {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::invalid(format!(
+                    "match_similarity must be finite and positive, got {t}"
+                )));
+            }
+            if !self.online {
+                return Err(Error::invalid(
+                    "match_similarity is for online builds only (the batch build links every verified pair)",
+                ));
+            }
+        }
         Pipeline::new(self).map(|_| ())
     }
 

@@ -5,7 +5,8 @@
 //! `config.candidates` map images (all images for 0); each is matched and verified (in parallel;
 //! the map image is image `a` of [`evaluate_pair`], the frame image `b` under the id it would get,
 //! seed [`pair_seed`]`(config.seed, node, id)`), and scored with the map's similarity. The best
-//! `S > 0` (ties to the lower id) is a **match**: only a link from the previous frame's node to
+//! `S > 0` (ties to the lower id) is a **match** (with [`BuildConfig::match_similarity`] set, the
+//! best `S ≥` that threshold): only a link from the previous frame's node to
 //! the matched node is stored (its own verification gives `S` and the pose; `S = 0` makes it an
 //! [`EdgeKind::Sequence`] link; nothing is stored when the previous node is the matched one) —
 //! a loop closure — and the matched node becomes the current node. Otherwise the frame is
@@ -279,9 +280,10 @@ impl<'s> OnlineBuilder<'s> {
             .collect();
         let scored = scored.into_iter().collect::<Result<Vec<_>>>()?;
         self.pairs_verified += scored.len();
+        let threshold = self.config.match_similarity;
         let best = scored
             .iter()
-            .filter(|(_, s)| s.similarity > 0.0)
+            .filter(|(_, s)| s.similarity > 0.0 && threshold.is_none_or(|t| s.similarity >= t))
             .min_by(|(na, a), (nb, b)| b.similarity.total_cmp(&a.similarity).then(na.cmp(nb)));
         if let Some(&(matched, ref s)) = best {
             let similarity = s.similarity;

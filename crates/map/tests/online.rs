@@ -78,7 +78,15 @@ fn training(frames: &[Extracted]) -> Vec<&FeatureSet> {
 }
 
 fn run(store: &mut dyn MapStore, frames: &[Extracted]) -> (Vec<FrameOutcome>, usize) {
-    let mut b = OnlineBuilder::new(store, &config(), &training(frames)).unwrap();
+    run_with(store, frames, &config())
+}
+
+fn run_with(
+    store: &mut dyn MapStore,
+    frames: &[Extracted],
+    config: &BuildConfig,
+) -> (Vec<FrameOutcome>, usize) {
+    let mut b = OnlineBuilder::new(store, config, &training(frames)).unwrap();
     let out = frames.iter().map(|f| b.push(f).unwrap()).collect();
     (out, b.pairs_verified())
 }
@@ -214,4 +222,74 @@ fn online_builder_refuses_a_batch_map() {
     build_batch(&mut store, frames[..6].to_vec(), &config(), &QUIET).unwrap();
     let err = OnlineBuilder::new(&mut store, &config(), &[]).unwrap_err();
     assert_eq!(err.kind(), ErrorKind::InvalidParameter);
+}
+
+fn matched_similarities(out: &[FrameOutcome]) -> Vec<f64> {
+    out.iter()
+        .filter_map(|o| match o {
+            FrameOutcome::Matched { similarity, .. } => Some(*similarity),
+            FrameOutcome::Added { .. } => None,
+        })
+        .collect()
+}
+
+#[test]
+fn match_similarity_threshold_keeps_more_of_the_sequence() {
+    let frames = frames();
+    let mut plain = SqliteStore::in_memory().unwrap();
+    let (out_plain, _) = run(&mut plain, frames);
+    let n_plain = plain.image_count().unwrap();
+    let s_plain = matched_similarities(&out_plain);
+    let mut counts = Vec::new();
+    for t in [0.1, 0.2, 0.3] {
+        let cfg = BuildConfig {
+            match_similarity: Some(t),
+            ..config()
+        };
+        let mut store = SqliteStore::in_memory().unwrap();
+        let (out, _) = run_with(&mut store, frames, &cfg);
+        let n = store.image_count().unwrap();
+        let s = matched_similarities(&out);
+        eprintln!(
+            "match_similarity {t}: {n} nodes (no threshold: {n_plain}); matched similarities {s:.3?}"
+        );
+        // Every match clears the threshold, and the stored config keeps it.
+        assert!(s.iter().all(|&x| x >= t), "{s:?}");
+        let stored = BuildConfig::from_json(&store.meta("build_config").unwrap().unwrap()).unwrap();
+        assert_eq!(stored.match_similarity, Some(t));
+        counts.push(n);
+    }
+    eprintln!("no threshold: matched similarities {s_plain:.3?}");
+    // The threshold is a real knob: the map is denser than without it, and no sparser for a
+    // stricter threshold.
+    assert!(counts[0] >= n_plain);
+    assert!(counts.windows(2).all(|w| w[0] <= w[1]), "{counts:?}");
+    assert!(counts[2] > n_plain, "{counts:?} vs {n_plain}");
+}
+
+#[test]
+fn match_similarity_is_checked() {
+    for bad in [0.0, -0.5, f64::NAN, f64::INFINITY] {
+        let cfg = BuildConfig {
+            match_similarity: Some(bad),
+            online: true,
+            ..config()
+        };
+        let err = cfg.check().unwrap_err();
+        assert_eq!(err.kind(), ErrorKind::InvalidParameter, "{bad}");
+        assert!(err.to_string().contains("match_similarity"), "{err}");
+    }
+    // A batch config with a threshold is refused (it would be ignored).
+    let batch = BuildConfig {
+        match_similarity: Some(0.2),
+        ..config()
+    };
+    assert_eq!(
+        batch.check().unwrap_err().kind(),
+        ErrorKind::InvalidParameter
+    );
+    // An old stored config (without the field) still loads.
+    let old = BuildConfig::from_json(&config().to_json()).unwrap();
+    assert_eq!(old.match_similarity, None);
+    assert!(!config().to_json().contains("match_similarity"));
 }

@@ -63,6 +63,16 @@ pub struct BuildArgs {
     /// skipped (continuing a build).
     #[arg(long)]
     pub online: bool,
+    /// With `--online`: a frame matches a map node only when their similarity is at least S
+    /// (default: any verified link is a match, the paper's rule, which keeps a dense sequence to
+    /// a few nodes; a threshold such as 0.2 for inlier-ratio keeps more of it).
+    #[arg(
+        long,
+        value_name = "S",
+        requires = "online",
+        allow_negative_numbers = true
+    )]
+    pub match_similarity: Option<f64>,
     /// Seed of every random choice (vocabulary, verification) [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
@@ -82,6 +92,7 @@ impl BuildArgs {
             ratio: self.ratio.unwrap_or(d.ratio),
             seed: self.seed.unwrap_or(d.seed),
             online: self.online,
+            match_similarity: self.match_similarity,
             ..d
         }
     }
@@ -113,6 +124,7 @@ fn file_name(path: &Path) -> String {
 pub fn run(args: &BuildArgs, ctx: &Ctx) -> Result<Value> {
     let spec = parse_camera(&args.camera)?;
     let config = args.config(spec.to_string());
+    config.check()?;
     let pipeline = Pipeline::new(&config)?;
     let paths = list_images(&args.images)?;
     if paths.is_empty() {
