@@ -168,6 +168,22 @@ impl<D: Descriptor> FeatureSet<D> {
     pub fn is_empty(&self) -> bool {
         self.keypoints.is_empty()
     }
+
+    /// Checks that every keypoint position is finite; `what` names the set in the message.
+    /// Errors ([`ErrorKind::NonFinite`](crate::ErrorKind::NonFinite)): `"{what}: keypoint {k} has
+    /// a non-finite position"` for the first bad keypoint `k`.
+    pub fn check_finite(&self, what: &str) -> Result<()> {
+        match self
+            .keypoints
+            .iter()
+            .position(|k| !(k.x.is_finite() && k.y.is_finite()))
+        {
+            Some(k) => Err(Error::non_finite(format!(
+                "{what}: keypoint {k} has a non-finite position"
+            ))),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Detects keypoints and computes descriptors.
@@ -358,6 +374,34 @@ mod tests {
         a[0] = 255;
         b[1] = 3;
         assert_eq!(Sift(a).distance_sq(&Sift(b)), 255.0 * 255.0 + 9.0);
+    }
+
+    #[test]
+    fn check_finite_names_the_first_bad_keypoint() {
+        let kp = |x: f32, y: f32| Keypoint {
+            x,
+            y,
+            scale: 1.0,
+            orientation: 0.0,
+            response: 1.0,
+            octave: 0,
+        };
+        let good = FeatureSet::new(vec![kp(1.0, 2.0), kp(3.0, 4.0)], vec![Sift([0; 128]); 2]);
+        assert!(good.unwrap().check_finite("a").is_ok());
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let set = FeatureSet::new(
+                vec![kp(1.0, 2.0), kp(3.0, bad), kp(bad, 0.0)],
+                vec![Sift([0; 128]); 3],
+            )
+            .unwrap();
+            let err = set.check_finite("image x").unwrap_err();
+            assert_eq!(crate::HasErrorKind::kind(&err), crate::ErrorKind::NonFinite);
+            assert!(
+                err.to_string()
+                    .contains("image x: keypoint 1 has a non-finite position"),
+                "{err}"
+            );
+        }
     }
 
     #[test]

@@ -413,16 +413,7 @@ pub fn candidate_pairs<D: Descriptor>(
 /// Checks that every keypoint is finite and, for a bearing verifier, that every image has a camera.
 fn check_images<D: Descriptor>(images: &[ImageInput<'_, D>], space: Space) -> Result<()> {
     for (i, im) in images.iter().enumerate() {
-        if let Some(k) = im
-            .features
-            .keypoints()
-            .iter()
-            .position(|k| !(k.x.is_finite() && k.y.is_finite()))
-        {
-            return Err(Error::non_finite(format!(
-                "image {i}: keypoint {k} has a non-finite position"
-            )));
-        }
+        im.features.check_finite(&format!("image {i}"))?;
         if space == Space::Bearings && im.camera.is_none() {
             return Err(Error::invalid(format!(
                 "image {i} has no camera, and the verifier works on bearings"

@@ -323,17 +323,8 @@ pub fn build_batch(
         .collect();
     let cameras = cameras_of(&records).map_err(|e| Error::invalid(e.message().to_string()))?;
     for (e, im) in images.iter().enumerate() {
-        if let Some(k) = im
-            .features
-            .keypoints()
-            .iter()
-            .position(|k| !(k.x.is_finite() && k.y.is_finite()))
-        {
-            return Err(Error::non_finite(format!(
-                "image {:?} ({e}): keypoint {k} has a non-finite position",
-                im.name
-            )));
-        }
+        im.features
+            .check_finite(&format!("image {:?} ({e})", im.name))?;
     }
     let inputs: Vec<ImageInput<'_>> = images
         .iter()

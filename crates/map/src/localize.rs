@@ -112,15 +112,7 @@ pub fn localize(
             "node {bad} is outside the map's 0..{n}"
         )));
     }
-    if let Some(k) = features
-        .keypoints()
-        .iter()
-        .position(|k| !(k.x.is_finite() && k.y.is_finite()))
-    {
-        return Err(Error::non_finite(format!(
-            "query keypoint {k} has a non-finite position"
-        )));
-    }
+    features.check_finite("query")?;
     let empty = Localization {
         node: None,
         similarity: 0.0,

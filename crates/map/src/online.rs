@@ -232,17 +232,9 @@ impl<'s> OnlineBuilder<'s> {
                 frame.name
             )));
         }
-        if let Some(k) = frame
+        frame
             .features
-            .keypoints()
-            .iter()
-            .position(|k| !(k.x.is_finite() && k.y.is_finite()))
-        {
-            return Err(Error::non_finite(format!(
-                "frame {:?}: keypoint {k} has a non-finite position",
-                frame.name
-            )));
-        }
+            .check_finite(&format!("frame {:?}", frame.name))?;
         let camera = camera_for(&frame.camera, frame.width, frame.height)?;
         let new_id = self.features.len() as NodeId;
         let new = NewImage {

@@ -942,6 +942,45 @@ fn validate_image(label: &str, image: &NewImage<'_>) -> Result<u32> {
     })
 }
 
+/// The two kinds of named node sets: labelings (places) and kept sets (reductions).
+#[derive(Clone, Copy)]
+enum SetTable {
+    Places,
+    Reductions,
+}
+
+/// Replaces the set `name` by `rows` (node, label; the label is not stored for kept sets) inside
+/// `tx`, registering the name so that an empty set reads back as empty, not absent.
+fn replace_set(
+    tx: &rusqlite::Transaction<'_>,
+    table: SetTable,
+    name: &str,
+    rows: impl Iterator<Item = (NodeId, u32)>,
+) -> rusqlite::Result<()> {
+    let (delete, register, insert) = match table {
+        SetTable::Places => (
+            "DELETE FROM places WHERE name = ?1",
+            "INSERT OR IGNORE INTO place_sets (name) VALUES (?1)",
+            "INSERT INTO places (name, node, label) VALUES (?1, ?2, ?3)",
+        ),
+        SetTable::Reductions => (
+            "DELETE FROM reductions WHERE name = ?1",
+            "INSERT OR IGNORE INTO reduction_sets (name) VALUES (?1)",
+            "INSERT INTO reductions (name, node) VALUES (?1, ?2)",
+        ),
+    };
+    tx.execute(delete, [name])?;
+    tx.execute(register, [name])?;
+    let mut stmt = tx.prepare_cached(insert)?;
+    for (node, l) in rows {
+        match table {
+            SetTable::Places => stmt.execute(params![name, node, l])?,
+            SetTable::Reductions => stmt.execute(params![name, node])?,
+        };
+    }
+    Ok(())
+}
+
 fn insert_edges(tx: &rusqlite::Transaction<'_>, label: &str, edges: &[EdgeRecord]) -> Result<()> {
     let mut stmt = tx
         .prepare_cached(UPSERT_EDGE)
@@ -1215,24 +1254,9 @@ impl MapStore for SqliteStore {
                 )));
             }
         }
-        tx.execute("DELETE FROM places WHERE name = ?1", [name])
-            .and_then(|_| {
-                tx.execute(
-                    "INSERT OR IGNORE INTO place_sets (name) VALUES (?1)",
-                    [name],
-                )
-            })
-            .map_err(|e| sql_err(label, &ctx, e))?;
-        {
-            let mut stmt = tx
-                .prepare_cached("INSERT INTO places (name, node, label) VALUES (?1, ?2, ?3)")
-                .map_err(|e| sql_err(label, &ctx, e))?;
-            for &(node, l) in labels {
-                stmt.execute(params![name, node, l])
-                    .map_err(|e| sql_err(label, &ctx, e))?;
-            }
-        }
-        tx.commit().map_err(|e| sql_err(label, &ctx, e))
+        replace_set(&tx, SetTable::Places, name, labels.iter().copied())
+            .and_then(|()| tx.commit())
+            .map_err(|e| sql_err(label, &ctx, e))
     }
 
     fn places(&self, name: &str) -> Result<Option<Vec<(NodeId, u32)>>> {
@@ -1261,24 +1285,14 @@ impl MapStore for SqliteStore {
         let mut sorted = kept.to_vec();
         sorted.sort_unstable();
         sorted.dedup();
-        tx.execute("DELETE FROM reductions WHERE name = ?1", [name])
-            .and_then(|_| {
-                tx.execute(
-                    "INSERT OR IGNORE INTO reduction_sets (name) VALUES (?1)",
-                    [name],
-                )
-            })
-            .map_err(|e| sql_err(label, &ctx, e))?;
-        {
-            let mut stmt = tx
-                .prepare_cached("INSERT INTO reductions (name, node) VALUES (?1, ?2)")
-                .map_err(|e| sql_err(label, &ctx, e))?;
-            for &node in &sorted {
-                stmt.execute(params![name, node])
-                    .map_err(|e| sql_err(label, &ctx, e))?;
-            }
-        }
-        tx.commit().map_err(|e| sql_err(label, &ctx, e))
+        replace_set(
+            &tx,
+            SetTable::Reductions,
+            name,
+            sorted.iter().map(|&node| (node, 0)),
+        )
+        .and_then(|()| tx.commit())
+        .map_err(|e| sql_err(label, &ctx, e))
     }
 
     fn reduction(&self, name: &str) -> Result<Option<Vec<NodeId>>> {

@@ -106,16 +106,7 @@ impl NavMap {
 
 /// Checks that every keypoint of `f` is finite; `what` names the input in the message.
 pub(crate) fn check_features(f: &FeatureSet<Sift>, what: &str) -> Result<()> {
-    if let Some(k) = f
-        .keypoints()
-        .iter()
-        .position(|k| !(k.x.is_finite() && k.y.is_finite()))
-    {
-        return Err(Error::non_finite(format!(
-            "{what}: keypoint {k} has a non-finite position"
-        )));
-    }
-    Ok(())
+    f.check_finite(what)
 }
 
 /// Checks an odometry reading: finite numbers, distance ≥ 0.
