@@ -163,6 +163,21 @@ const TABLES: &[&str] = &[
 
 const EDGE_COLUMNS: &str = "a, b, similarity, tentative, inliers, outcome, pose, kind";
 
+/// The columns of an [`ImageRecord`], in [`image_row`]'s order.
+const IMAGE_COLUMNS: &str = "id, name, camera, width, height, n_features";
+
+/// An [`ImageRecord`] from a row of [`IMAGE_COLUMNS`].
+fn image_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<ImageRecord> {
+    Ok(ImageRecord {
+        id: r.get(0)?,
+        name: r.get(1)?,
+        camera: r.get(2)?,
+        width: r.get(3)?,
+        height: r.get(4)?,
+        n_features: r.get(5)?,
+    })
+}
+
 const UPSERT_EDGE: &str =
     "INSERT INTO edges (a, b, similarity, tentative, inliers, outcome, pose, kind)
      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
@@ -329,7 +344,7 @@ impl SqliteStore {
             label,
             read_only: false,
         };
-        store.configure(Mode::ReadWrite)?;
+        store.configure(false)?;
         store.migrate(0)?;
         Ok(store)
     }
@@ -340,21 +355,11 @@ impl SqliteStore {
     ///
     /// Errors: `CorruptData` naming the first problems found; `Io` for SQLite failures.
     pub fn verify_integrity(&self) -> Result<()> {
-        let label = &self.label;
-        let mut stmt = self
-            .conn
-            .prepare("PRAGMA integrity_check(5)")
-            .map_err(|e| sql_err(label, "integrity check failed", e))?;
-        let rows: Vec<String> = stmt
-            .query_map([], |r| r.get::<_, String>(0))
-            .and_then(|rows| rows.collect())
-            .map_err(|e| sql_err(label, "integrity check failed", e))?;
-        if rows != ["ok"] {
-            return Err(Error::new(
-                ErrorKind::CorruptData,
-                format!("map {label}: damaged: {}", rows.join("; ")),
-            ));
-        }
+        self.run_check(
+            "PRAGMA integrity_check(5)",
+            "integrity check failed",
+            "damaged",
+        )?;
         for image in self.images()? {
             self.features(image.id)?;
         }
@@ -482,7 +487,7 @@ impl SqliteStore {
                 ));
             }
         }
-        store.configure(mode)?;
+        store.configure(mode == Mode::ReadWrite)?;
         if mode == Mode::ReadWrite && version < SCHEMA_VERSION {
             store.migrate(version)?;
         }
@@ -581,28 +586,39 @@ impl SqliteStore {
 
     /// `PRAGMA quick_check`: every page readable, b-trees well formed (`O(file size)`).
     fn check_integrity(&self) -> Result<()> {
+        self.run_check(
+            "PRAGMA quick_check(5)",
+            "damaged (integrity check failed)",
+            "damaged or truncated",
+        )
+    }
+
+    /// Runs a check pragma that answers `ok` or its problems: those are `CorruptData`
+    /// (`"map {label}: {damaged}: {problems}"`); a failing pragma is reported with `failed`.
+    fn run_check(&self, pragma: &str, failed: &str, damaged: &str) -> Result<()> {
         let label = &self.label;
-        let mut stmt = self
+        let rows: Vec<String> = self
             .conn
-            .prepare("PRAGMA quick_check(5)")
-            .map_err(|e| sql_err(label, "damaged (integrity check failed)", e))?;
-        let rows: Vec<String> = stmt
-            .query_map([], |r| r.get::<_, String>(0))
-            .and_then(|rows| rows.collect())
-            .map_err(|e| sql_err(label, "damaged (integrity check failed)", e))?;
+            .prepare(pragma)
+            .and_then(|mut stmt| {
+                stmt.query_map([], |r| r.get::<_, String>(0))
+                    .and_then(|rows| rows.collect())
+            })
+            .map_err(|e| sql_err(label, failed, e))?;
         if rows == ["ok"] {
             return Ok(());
         }
         Err(Error::new(
             ErrorKind::CorruptData,
-            format!("map {label}: damaged or truncated: {}", rows.join("; ")),
+            format!("map {label}: {damaged}: {}", rows.join("; ")),
         ))
     }
 
-    /// Per-connection settings; WAL mode (persistent, a write) only for read-write files.
-    fn configure(&mut self, mode: Mode) -> Result<()> {
+    /// Per-connection settings; with `wal` (read-write files only: it is persistent, a write)
+    /// WAL mode.
+    fn configure(&mut self, wal: bool) -> Result<()> {
         let label = &self.label;
-        if mode == Mode::ReadWrite && label != ":memory:" {
+        if wal {
             let jm: String = self
                 .conn
                 .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
@@ -725,22 +741,15 @@ impl SqliteStore {
         Ok(out)
     }
 
-    fn read_set(
-        &self,
-        list: &str,
-        table: &str,
-        sql: &str,
-        name: &str,
-    ) -> Result<Option<Vec<(NodeId, u32)>>> {
+    /// The set `name` of `table` as (node, label) rows by node (label 0 for kept sets), or
+    /// `None` when no such set was written.
+    fn read_set(&self, table: SetTable, name: &str) -> Result<Option<Vec<(NodeId, u32)>>> {
         let label = &self.label;
-        let ctx = format!("cannot read {list} `{name}`");
+        let sql = table.sql();
+        let ctx = format!("cannot read {} `{name}`", sql.what);
         let exists: Option<i64> = self
             .conn
-            .query_row(
-                &format!("SELECT 1 FROM {table} WHERE name = ?1"),
-                [name],
-                |r| r.get(0),
-            )
+            .query_row(sql.exists, [name], |r| r.get(0))
             .optional()
             .map_err(|e| sql_err(label, &ctx, e))?;
         if exists.is_none() {
@@ -748,7 +757,7 @@ impl SqliteStore {
         }
         let mut stmt = self
             .conn
-            .prepare_cached(sql)
+            .prepare_cached(sql.select)
             .map_err(|e| sql_err(label, &ctx, e))?;
         let rows: Vec<(NodeId, u32)> = stmt
             .query_map([name], |r| Ok((r.get(0)?, r.get(1)?)))
@@ -949,6 +958,42 @@ enum SetTable {
     Reductions,
 }
 
+/// The statements of one kind of named node set.
+struct SetSql {
+    /// What the set is called in messages.
+    what: &'static str,
+    /// Whether a set of that name was written (an empty set exists, a missing one does not).
+    exists: &'static str,
+    /// Its (node, label) rows by node.
+    select: &'static str,
+    delete: &'static str,
+    register: &'static str,
+    insert: &'static str,
+}
+
+impl SetTable {
+    fn sql(self) -> SetSql {
+        match self {
+            SetTable::Places => SetSql {
+                what: "labeling",
+                exists: "SELECT 1 FROM place_sets WHERE name = ?1",
+                select: "SELECT node, label FROM places WHERE name = ?1 ORDER BY node",
+                delete: "DELETE FROM places WHERE name = ?1",
+                register: "INSERT OR IGNORE INTO place_sets (name) VALUES (?1)",
+                insert: "INSERT INTO places (name, node, label) VALUES (?1, ?2, ?3)",
+            },
+            SetTable::Reductions => SetSql {
+                what: "kept set",
+                exists: "SELECT 1 FROM reduction_sets WHERE name = ?1",
+                select: "SELECT node, 0 FROM reductions WHERE name = ?1 ORDER BY node",
+                delete: "DELETE FROM reductions WHERE name = ?1",
+                register: "INSERT OR IGNORE INTO reduction_sets (name) VALUES (?1)",
+                insert: "INSERT INTO reductions (name, node) VALUES (?1, ?2)",
+            },
+        }
+    }
+}
+
 /// Replaces the set `name` by `rows` (node, label; the label is not stored for kept sets) inside
 /// `tx`, registering the name so that an empty set reads back as empty, not absent.
 fn replace_set(
@@ -957,21 +1002,10 @@ fn replace_set(
     name: &str,
     rows: impl Iterator<Item = (NodeId, u32)>,
 ) -> rusqlite::Result<()> {
-    let (delete, register, insert) = match table {
-        SetTable::Places => (
-            "DELETE FROM places WHERE name = ?1",
-            "INSERT OR IGNORE INTO place_sets (name) VALUES (?1)",
-            "INSERT INTO places (name, node, label) VALUES (?1, ?2, ?3)",
-        ),
-        SetTable::Reductions => (
-            "DELETE FROM reductions WHERE name = ?1",
-            "INSERT OR IGNORE INTO reduction_sets (name) VALUES (?1)",
-            "INSERT INTO reductions (name, node) VALUES (?1, ?2)",
-        ),
-    };
-    tx.execute(delete, [name])?;
-    tx.execute(register, [name])?;
-    let mut stmt = tx.prepare_cached(insert)?;
+    let sql = table.sql();
+    tx.execute(sql.delete, [name])?;
+    tx.execute(sql.register, [name])?;
+    let mut stmt = tx.prepare_cached(sql.insert)?;
     for (node, l) in rows {
         match table {
             SetTable::Places => stmt.execute(params![name, node, l])?,
@@ -1148,21 +1182,10 @@ impl MapStore for SqliteStore {
         let label = &self.label;
         let mut stmt = self
             .conn
-            .prepare_cached(
-                "SELECT id, name, camera, width, height, n_features FROM images ORDER BY id",
-            )
+            .prepare_cached(&format!("SELECT {IMAGE_COLUMNS} FROM images ORDER BY id"))
             .map_err(|e| sql_err(label, "cannot read images", e))?;
         let rows = stmt
-            .query_map([], |r| {
-                Ok(ImageRecord {
-                    id: r.get(0)?,
-                    name: r.get(1)?,
-                    camera: r.get(2)?,
-                    width: r.get(3)?,
-                    height: r.get(4)?,
-                    n_features: r.get(5)?,
-                })
-            })
+            .query_map([], image_row)
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
             .map_err(|e| sql_err(label, "cannot read images", e))?;
         Ok(rows)
@@ -1171,22 +1194,10 @@ impl MapStore for SqliteStore {
     fn image_by_name(&self, name: &str) -> Result<Option<ImageRecord>> {
         let label = &self.label;
         self.conn
-            .prepare_cached(
-                "SELECT id, name, camera, width, height, n_features FROM images WHERE name = ?1",
-            )
-            .and_then(|mut stmt| {
-                stmt.query_row([name], |r| {
-                    Ok(ImageRecord {
-                        id: r.get(0)?,
-                        name: r.get(1)?,
-                        camera: r.get(2)?,
-                        width: r.get(3)?,
-                        height: r.get(4)?,
-                        n_features: r.get(5)?,
-                    })
-                })
-                .optional()
-            })
+            .prepare_cached(&format!(
+                "SELECT {IMAGE_COLUMNS} FROM images WHERE name = ?1"
+            ))
+            .and_then(|mut stmt| stmt.query_row([name], image_row).optional())
             .map_err(|e| sql_err(label, &format!("cannot read image `{name}`"), e))
     }
 
@@ -1260,12 +1271,7 @@ impl MapStore for SqliteStore {
     }
 
     fn places(&self, name: &str) -> Result<Option<Vec<(NodeId, u32)>>> {
-        self.read_set(
-            "labeling",
-            "place_sets",
-            "SELECT node, label FROM places WHERE name = ?1 ORDER BY node",
-            name,
-        )
+        self.read_set(SetTable::Places, name)
     }
 
     fn set_reduction(&mut self, name: &str, kept: &[NodeId]) -> Result<()> {
@@ -1297,12 +1303,7 @@ impl MapStore for SqliteStore {
 
     fn reduction(&self, name: &str) -> Result<Option<Vec<NodeId>>> {
         Ok(self
-            .read_set(
-                "kept set",
-                "reduction_sets",
-                "SELECT node, 0 FROM reductions WHERE name = ?1 ORDER BY node",
-                name,
-            )?
+            .read_set(SetTable::Reductions, name)?
             .map(|v| v.into_iter().map(|(n, _)| n).collect()))
     }
 
