@@ -33,6 +33,14 @@ use crate::store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage};
 /// File extensions (lower case) [`list_images`] takes as images.
 pub const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "pgm", "ppm", "pnm", "tif", "tiff"];
 
+/// The node name of the image file `path`: its file name (the whole path when it has none).
+pub fn image_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
 /// An image that was not added, and why.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Skipped {
@@ -113,10 +121,7 @@ pub fn extract_images(
     let results: Vec<std::result::Result<Extracted, Skipped>> = paths
         .par_iter()
         .map(|path| {
-            let name = path.file_name().map_or_else(
-                || path.display().to_string(),
-                |n| n.to_string_lossy().into_owned(),
-            );
+            let name = image_name(path);
             let r = load_gray_with(path, &limits)
                 .map_err(|e| Skipped {
                     name: name.clone(),
@@ -216,8 +221,7 @@ pub fn build_folder(
     progress: &Progress,
 ) -> Result<(BuildSummary, AppearanceGraph)> {
     let t = Instant::now();
-    config.check()?;
-    let pipeline = Pipeline::new(config)?;
+    let pipeline = config.pipeline()?;
     let paths = list_images(dir)?;
     let (images, skipped) = extract_images(&paths, &config.camera, &pipeline, progress);
     if images.is_empty() {
@@ -292,9 +296,7 @@ pub fn build_batch(
     progress: &Progress,
 ) -> Result<(BuildSummary, AppearanceGraph)> {
     let t = Instant::now();
-    config.check()?;
-    config.match_params().check()?;
-    let pipeline = Pipeline::new(config)?;
+    let pipeline = config.pipeline()?;
     let existing = store.image_count()?;
     if existing > 0 {
         return Err(Error::invalid(format!(

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use topomap_brute::BruteForce;
 use topomap_features::sift::{SiftExtractor, SiftParams};
 use topomap_geometry::camera_spec::CameraSpec;
+use topomap_graph::build::{ImageInput, PairRecord, evaluate_pair};
 use topomap_graph::similarity::similarity_by_name;
 use topomap_kdtree::{KdTreeMatcher, KdTreeParams};
 use topomap_traits::{Error, ErrorKind, MatchParams, Matcher, Result, Similarity, Verifier};
@@ -82,6 +83,12 @@ impl BuildConfig {
     /// Checks every name and value. Errors ([`ErrorKind::InvalidParameter`]) name the bad field and
     /// list the known names.
     pub fn check(&self) -> Result<()> {
+        self.pipeline().map(|_| ())
+    }
+
+    /// Checks every name and value (as [`BuildConfig::check`]) and returns the components the
+    /// config names.
+    pub fn pipeline(&self) -> Result<Pipeline> {
         self.camera_spec()?;
         if let Some(t) = self.match_similarity {
             if !(t.is_finite() && t > 0.0) {
@@ -95,7 +102,7 @@ impl BuildConfig {
                 ));
             }
         }
-        Pipeline::new(self).map(|_| ())
+        Pipeline::new(self)
     }
 
     /// The parsed default camera spec.
@@ -157,12 +164,7 @@ impl Pipeline {
     /// ratio outside `(0, 1]`, an index name outside [`INDEX_NAMES`].
     pub fn new(config: &BuildConfig) -> Result<Pipeline> {
         let invalid = |m: String| Error::new(ErrorKind::InvalidParameter, m);
-        if !(config.ratio > 0.0 && config.ratio <= 1.0) {
-            return Err(invalid(format!(
-                "ratio must be in (0, 1], got {}",
-                config.ratio
-            )));
-        }
+        config.match_params().check()?;
         if !INDEX_NAMES.contains(&config.index.as_str()) {
             return Err(invalid(format!(
                 "unknown index {:?}; known: {INDEX_NAMES:?}",
@@ -190,5 +192,31 @@ impl Pipeline {
             verifier,
             similarity,
         })
+    }
+
+    /// Matches and verifies image `a` against image `b` (seed `seed`) and scores the pair with
+    /// the similarity (σ_global `sigma`); a non-finite or negative similarity counts as 0.
+    ///
+    /// Errors: those of [`evaluate_pair`] and of the similarity.
+    pub fn score_pair(
+        &self,
+        a: (usize, &ImageInput<'_>),
+        b: (usize, &ImageInput<'_>),
+        matching: &MatchParams,
+        sigma: Option<f64>,
+        seed: u64,
+    ) -> Result<(PairRecord, f64)> {
+        let similarity = &*self.similarity;
+        let record = evaluate_pair(
+            a,
+            b,
+            &*self.matcher,
+            &*self.verifier,
+            matching,
+            Some(similarity),
+            seed,
+        )?;
+        let s = similarity.similarity(&record.evidence(sigma))?;
+        Ok((record, if s.is_finite() && s > 0.0 { s } else { 0.0 }))
     }
 }

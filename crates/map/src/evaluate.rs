@@ -19,11 +19,12 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use petgraph::graph::{NodeIndex, UnGraph};
+use petgraph::graph::UnGraph;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use topomap_graph::cluster::assign_by_vote;
 use topomap_graph::registry::reducer_by_name;
+use topomap_robust::sigma::{MAD_TO_SIGMA, median_in_place};
 use topomap_traits::{Error, ErrorKind, Outcome, Result, wrap_angle};
 
 use crate::localize::{LocalizeParams, localize};
@@ -239,30 +240,15 @@ pub fn evaluate(
     })
 }
 
-/// The similarity graph of `map` without node `left_out`: node `j` of the result is map node `j`
-/// for `j < left_out` and `j + 1` above.
+/// The similarity graph of `map` ([`Map::similarity_graph`]) without node `left_out`: node `j`
+/// of the result is map node `j` for `j < left_out` and `j + 1` above (its weight is the map id).
 pub fn graph_without(map: &Map, left_out: NodeId) -> UnGraph<u32, f64> {
-    let n = map.len();
-    let mut g = UnGraph::with_capacity(n.saturating_sub(1), map.edges.len());
-    for j in (0..n as u32).filter(|&j| j != left_out) {
-        g.add_node(j);
-    }
-    let pos = |j: u32| if j < left_out { j } else { j - 1 } as usize;
-    for e in &map.edges {
-        if e.similarity > 0.0
-            && e.a != left_out
-            && e.b != left_out
-            && (e.a as usize) < n
-            && (e.b as usize) < n
-        {
-            g.add_edge(
-                NodeIndex::new(pos(e.a)),
-                NodeIndex::new(pos(e.b)),
-                e.similarity,
-            );
-        }
-    }
-    g
+    without(&map.similarity_graph(), left_out)
+}
+
+/// `full` without the node whose weight is `left_out` (node and edge order kept).
+fn without(full: &UnGraph<u32, f64>, left_out: NodeId) -> UnGraph<u32, f64> {
+    full.filter_map(|_, &id| (id != left_out).then_some(id), |_, &s| Some(s))
 }
 
 /// Leave-one-out localization against a CDS computed without the left-out node (see the module
@@ -278,10 +264,11 @@ pub fn loo_cds(
     let reducer = reducer_by_name(&params.reducer)?;
     let n = map.len();
     let bar = progress.bar(n as u64, "leave-one-out");
+    let full = map.similarity_graph();
     let results: Vec<Result<Option<NodeId>>> = (0..n as u32)
         .into_par_iter()
         .map(|i| {
-            let g = graph_without(map, i);
+            let g = without(&full, i);
             let kept: Vec<NodeId> = reducer
                 .reduce(&g)?
                 .into_iter()
@@ -375,7 +362,7 @@ pub fn headings(map: &Map, truth: &[Option<&TruthPose>]) -> Option<HeadingStats>
         count: errors.len(),
         median: median(&abs),
         rms: (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt(),
-        sigma: 1.4826 * median(&dev),
+        sigma: MAD_TO_SIGMA * median(&dev),
         max: abs.iter().copied().fold(0.0, f64::max),
         gross: abs.iter().filter(|&&e| e > GROSS_HEADING_ERROR).count(),
     })
@@ -411,14 +398,7 @@ pub fn edges_truth(map: &Map, truth: &[Option<&TruthPose>]) -> Option<EdgeTruth>
 
 /// Median (mean of the two middle values for an even count; 0 for none).
 fn median(values: &[f64]) -> f64 {
-    let mut v: Vec<f64> = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match (v.get(n / 2), n % 2) {
-        (None, _) => 0.0,
-        (Some(&m), 1) => m,
-        (Some(&m), _) => v.get(n / 2 - 1).map_or(m, |&l| 0.5 * (l + m)),
-    }
+    median_in_place(&mut values.to_vec()).unwrap_or(0.0)
 }
 
 #[cfg(test)]

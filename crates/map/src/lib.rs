@@ -35,12 +35,3 @@ pub use config::{BuildConfig, Pipeline};
 pub use map::Map;
 pub use sqlite::SqliteStore;
 pub use store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId};
-
-/// The error for not-yet-built parts (removed once every module is filled in).
-#[allow(dead_code)]
-pub(crate) fn todo_err(what: &str) -> topomap_traits::Error {
-    topomap_traits::Error::new(
-        topomap_traits::ErrorKind::Unsupported,
-        format!("{what}: not built yet"),
-    )
-}

@@ -3,14 +3,14 @@
 //!
 //! Method: the map's image index proposes a shortlist (filtered by `among` / `exclude` before the
 //! top `candidates` are taken; `exclude` through [`ImageIndex::query_excluding`](topomap_traits::ImageIndex::query_excluding)), each candidate is matched and verified with the map's pipeline
-//! ([`evaluate_pair`] with the query as image `a`, seed [`pair_seed`]`(seed, n, node)` where `n`
+//! ([`evaluate_pair`](topomap_graph::build::evaluate_pair) with the query as image `a`, seed [`pair_seed`]`(seed, n, node)` where `n`
 //! is the number of map images — the id the query would get), scored with the map's similarity
 //! and stored σ_global; the best node is the highest `S > 0`, ties to the lower id. The place is
 //! the majority vote ([`assign_by_vote`], weight 1) of the candidates with `S > 0`.
 
 use rayon::prelude::*;
 use serde::Serialize;
-use topomap_graph::build::{ImageInput, evaluate_pair, pair_seed};
+use topomap_graph::build::{ImageInput, pair_seed};
 use topomap_graph::cluster::assign_by_vote;
 use topomap_traits::{CameraModel, Error, FeatureSet, Outcome, Result};
 
@@ -163,10 +163,16 @@ pub fn localize(
         return Ok(empty);
     }
 
-    let query = ImageInput::with_camera(features, camera);
     let matching = map.config.match_params();
     let similarity = &*map.pipeline.similarity;
     let sigma = map.config.sigma_global;
+    if similarity.needs_sigma_global() && sigma.is_none() {
+        return Err(Error::invalid(format!(
+            "the similarity {:?} needs the map's σ_global, which the map does not hold",
+            similarity.name()
+        )));
+    }
+    let query = ImageInput::with_camera(features, camera);
     let verified: Vec<Result<CandidateMatch>> = shortlist
         .par_iter()
         .map(|&(node, score)| {
@@ -174,24 +180,13 @@ pub fn localize(
                 return Err(Error::invalid(format!("node {node} outside the map")));
             };
             let target = ImageInput::with_camera(f, c);
-            let record = evaluate_pair(
+            let (record, s) = map.pipeline.score_pair(
                 (n, &query),
                 (node as usize, &target),
-                &*map.pipeline.matcher,
-                &*map.pipeline.verifier,
                 &matching,
-                Some(similarity),
+                sigma,
                 pair_seed(params.seed, n, node as usize),
             )?;
-            let s = if similarity.needs_sigma_global() && sigma.is_none() {
-                return Err(Error::invalid(format!(
-                    "the similarity {:?} needs the map's σ_global, which the map does not hold",
-                    similarity.name()
-                )));
-            } else {
-                similarity.similarity(&record.evidence(sigma))?
-            };
-            let s = if s.is_finite() && s > 0.0 { s } else { 0.0 };
             Ok(CandidateMatch {
                 node,
                 score,

@@ -3,7 +3,7 @@
 //!
 //! Method (the image-collections paper): for each new frame, the index proposes the top
 //! `config.candidates` map images (all images for 0); each is matched and verified (in parallel;
-//! the map image is image `a` of [`evaluate_pair`], the frame image `b` under the id it would get,
+//! the map image is image `a` of [`evaluate_pair`](topomap_graph::build::evaluate_pair), the frame image `b` under the id it would get,
 //! seed [`pair_seed`]`(config.seed, node, id)`), and scored with the map's similarity. The best
 //! `S > 0` (ties to the lower id) is a **match** (with [`BuildConfig::match_similarity`] set, the
 //! best `S ≥` that threshold): only a link from the previous frame's node to
@@ -22,7 +22,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::Serialize;
 use topomap_geometry::camera::AnyCamera;
-use topomap_graph::build::{ImageInput, PairRecord, evaluate_pair, pair_seed};
+use topomap_graph::build::{ImageInput, PairRecord, pair_seed};
 use topomap_traits::{Error, ErrorKind, FeatureSet, ImageIndex, Result};
 
 use crate::build::Extracted;
@@ -142,7 +142,9 @@ impl<'s> OnlineBuilder<'s> {
         training: &[&FeatureSet],
     ) -> Result<OnlineBuilder<'s>> {
         let count = store.image_count()?;
-        let config = match store.meta(CONFIG_KEY)? {
+        let stored_config = store.meta(CONFIG_KEY)?;
+        let fresh = stored_config.is_none();
+        let config = match stored_config {
             Some(text) => {
                 let stored = BuildConfig::from_json(&text)?;
                 if !stored.online {
@@ -163,9 +165,7 @@ impl<'s> OnlineBuilder<'s> {
                 ..config.clone()
             },
         };
-        config.check()?;
-        config.match_params().check()?;
-        let pipeline = Pipeline::new(&config)?;
+        let pipeline = config.pipeline()?;
         if pipeline.similarity.needs_sigma_global() && config.sigma_global.is_none() {
             return Err(Error::invalid(format!(
                 "the similarity {:?} needs sigma_global, which an online build cannot estimate; \
@@ -180,15 +180,17 @@ impl<'s> OnlineBuilder<'s> {
         }
         let cameras = cameras_of(&images)?;
         let edges = store.edges()?.iter().map(|e| (e.a, e.b)).collect();
-        let index = if features.is_empty() {
-            prepare_index(&config, training, store)?
+        // A new map trains on `training`; a resumed one on its stored images (when the index
+        // is not stored itself).
+        let stored: Vec<&FeatureSet> = features.iter().collect();
+        let train = if features.is_empty() {
+            training
         } else {
-            let stored: Vec<&FeatureSet> = features.iter().collect();
-            let idx = prepare_index(&config, &stored, store)?;
-            fill(&*idx, &features)?;
-            idx
+            &stored
         };
-        if store.meta(CONFIG_KEY)?.is_none() {
+        let index = prepare_index(&config, train, store)?;
+        fill(&*index, &features)?;
+        if fresh {
             store.set_meta(CONFIG_KEY, &config.to_json())?;
         }
         Ok(OnlineBuilder {
@@ -247,6 +249,7 @@ impl<'s> OnlineBuilder<'s> {
         if new_id == 0 {
             let id = self.store.add_image(&new, &[])?;
             self.commit_image(id, frame, camera)?;
+            self.prev = Some(id);
             return Ok(FrameOutcome::Added {
                 id,
                 linked_to: None,
@@ -337,9 +340,6 @@ impl<'s> OnlineBuilder<'s> {
         self.index.insert(u64::from(id), &frame.features)?;
         self.features.push(frame.features.clone());
         self.cameras.push(camera);
-        if self.prev.is_none() && id == 0 {
-            self.prev = Some(0);
-        }
         Ok(())
     }
 
@@ -390,21 +390,14 @@ impl Ctx<'_> {
         b: usize,
         ib: &ImageInput<'_>,
     ) -> Result<Scored> {
-        let similarity = &*self.pipeline.similarity;
-        let record = evaluate_pair(
+        let (record, similarity) = self.pipeline.score_pair(
             (a, ia),
             (b, ib),
-            &*self.pipeline.matcher,
-            &*self.pipeline.verifier,
             &self.config.match_params(),
-            Some(similarity),
+            self.config.sigma_global,
             pair_seed(self.config.seed, a, b),
         )?;
-        let s = similarity.similarity(&record.evidence(self.config.sigma_global))?;
-        Ok(Scored {
-            record,
-            similarity: if s.is_finite() && s > 0.0 { s } else { 0.0 },
-        })
+        Ok(Scored { record, similarity })
     }
 }
 
