@@ -21,7 +21,7 @@ use std::time::Instant;
 use petgraph::visit::EdgeRef;
 use serde::Serialize;
 use topomap_geometry::camera_spec::CameraSpec;
-use topomap_graph::build::{BuildParams, CandidatePairs, ImageInput, build_appearance_graph_with};
+use topomap_graph::build::{BuildParams, CandidatePairs, build_appearance_graph_with};
 use topomap_graph::cluster::{NormalizedCut, adjusted_rand_index};
 use topomap_graph::registry::reducer_by_name;
 use topomap_graph::similarity::Appearance;
@@ -40,6 +40,8 @@ use topomap_sim::survey::survey_poses;
 use topomap_sim::world::{Scene, World, WorldParams};
 use topomap_traits::{CameraModel, ClusterCount, Clusterer, Error, ErrorKind, Result};
 
+use crate::commands::cluster::CLUSTERS_KEY;
+use crate::commands::reduce::CDS_KEY;
 use crate::plot::{Picture, write_svg};
 
 /// Options of `topomap demo`.
@@ -215,8 +217,11 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
     let aliased = |g: &petgraph::graph::UnGraph<u32, _>| {
         g.edge_references()
             .filter(|e| {
-                let (a, b) = (room_of[e.source().index()], room_of[e.target().index()]);
-                a != b && posters.get(a).is_some_and(|p| Some(p) == posters.get(b))
+                look_alike_rooms(
+                    &posters,
+                    room_of[e.source().index()],
+                    room_of[e.target().index()],
+                )
             })
             .count()
     };
@@ -228,7 +233,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
     let t = Instant::now();
     let map = Map::load(&store)?;
     let t_alias = Instant::now();
-    let look_alike = look_alike_pairs(&map, &room_of, &posters, &config)?;
+    let look_alike = look_alike_pairs(&map, &room_of, &posters)?;
     timings.look_alike = t_alias.elapsed().as_secs_f64();
     let g = map.similarity_graph();
     let reducer = reducer_by_name("greedy-pruned")?;
@@ -237,7 +242,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         .into_iter()
         .map(|n| n.index() as u32)
         .collect();
-    store.set_reduction("cds", &kept)?;
+    store.set_reduction(CDS_KEY, &kept)?;
     store.set_reduction(reducer.name(), &kept)?;
     let clustering = NormalizedCut::recursive().cluster(&g, ClusterCount::Auto, args.seed)?;
     let labels = clustering.labels.clone();
@@ -246,7 +251,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         .enumerate()
         .map(|(i, &l)| (i as u32, l))
         .collect();
-    store.set_places("clusters", &places)?;
+    store.set_places(CLUSTERS_KEY, &places)?;
     let rooms_u32: Vec<u32> = room_of.iter().map(|&r| r as u32).collect();
     let ari = adjusted_rand_index(&labels, &rooms_u32)?;
     let purity = purity(&labels, &rooms_u32);
@@ -481,30 +486,24 @@ struct LookAlike {
     geometric_edges: usize,
 }
 
-fn look_alike_pairs(
-    map: &Map,
-    room_of: &[usize],
-    posters: &[u32],
-    config: &BuildConfig,
-) -> Result<LookAlike> {
+/// Whether rooms `a` and `b` are different rooms that hang the same posters.
+fn look_alike_rooms(posters: &[u32], a: usize, b: usize) -> bool {
+    a != b && posters.get(a).is_some_and(|p| Some(p) == posters.get(b))
+}
+
+fn look_alike_pairs(map: &Map, room_of: &[usize], posters: &[u32]) -> Result<LookAlike> {
     let mut pairs = Vec::new();
     for a in 0..room_of.len() {
         for b in a + 1..room_of.len() {
-            let (ra, rb) = (room_of[a], room_of[b]);
-            if ra != rb && posters.get(ra).is_some_and(|p| Some(p) == posters.get(rb)) {
+            if look_alike_rooms(posters, room_of[a], room_of[b]) {
                 pairs.push((a, b));
             }
         }
     }
-    let inputs: Vec<ImageInput<'_>> = map
-        .features
-        .iter()
-        .zip(&map.cameras)
-        .map(|(f, c)| ImageInput::with_camera(f, c.as_dyn()))
-        .collect();
+    let inputs = map.image_inputs();
     let params = BuildParams {
-        matching: config.match_params(),
-        seed: config.seed,
+        matching: map.config.match_params(),
+        seed: map.config.seed,
         sigma_global: map.config.sigma_global,
         skip_hopeless: false,
     };

@@ -1,12 +1,14 @@
 //! `topomap build`: a map from an image folder, batch (unordered collection) or `--online`
 //! (a sequence, frame by frame, crash-safe).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::build::{Extracted, Skipped, build_batch, extract_images, list_images};
+use topomap_map::build::{
+    Extracted, Skipped, build_batch, extract_images, image_name, list_images,
+};
 use topomap_map::config::CONFIG_KEY;
 use topomap_map::online::{FrameOutcome, OnlineBuilder};
 use topomap_map::progress::Progress;
@@ -98,34 +100,17 @@ impl BuildArgs {
     }
 }
 
-fn skipped_json(skipped: &[Skipped]) -> Value {
-    json!(
-        skipped
-            .iter()
-            .map(|s| json!({"name": s.name, "reason": s.reason}))
-            .collect::<Vec<_>>()
-    )
-}
-
 fn report_skipped(ctx: &Ctx, skipped: &[Skipped]) {
     for s in skipped {
         ctx.say(format!("skipped {}: {}", s.name, s.reason));
     }
 }
 
-fn file_name(path: &Path) -> String {
-    path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
-}
-
 /// Runs `topomap build`.
 pub fn run(args: &BuildArgs, ctx: &Ctx) -> Result<Value> {
     let spec = parse_camera(&args.camera)?;
     let config = args.config(spec.to_string());
-    config.check()?;
-    let pipeline = Pipeline::new(&config)?;
+    let pipeline = config.pipeline()?;
     let paths = list_images(&args.images)?;
     if paths.is_empty() {
         return Err(Error::new(
@@ -195,7 +180,7 @@ fn run_batch(
         "edges": summary.edges,
         "pairs_verified": summary.pairs_verified,
         "seconds": seconds,
-        "skipped": skipped_json(&skipped),
+        "skipped": skipped,
         "map": map_name,
         "online": false,
     }))
@@ -235,7 +220,7 @@ fn run_online(
     let mut skipped = Vec::new();
     let mut todo = Vec::with_capacity(paths.len());
     for p in paths {
-        let name = file_name(p);
+        let name = image_name(p);
         if known.contains(&name) {
             skipped.push(Skipped {
                 name,
@@ -283,7 +268,7 @@ fn run_online(
         "edges": edges,
         "pairs_verified": pairs_verified,
         "seconds": seconds,
-        "skipped": skipped_json(&skipped),
+        "skipped": skipped,
         "map": map_name,
         "online": true,
         "frames": frames,

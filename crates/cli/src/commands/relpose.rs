@@ -11,14 +11,11 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use nalgebra::Point2;
 use serde_json::{Value, json};
 use topomap_brute::BruteForce;
 use topomap_features::sift::{SiftExtractor, SiftParams};
-use topomap_traits::{
-    Correspondences, Error, HasErrorKind, MatchParams, Matcher, ModelKind, Outcome, RelativePose,
-    Result, Space,
-};
+use topomap_graph::build::{ImageInput, evaluate_pair};
+use topomap_traits::{Error, HasErrorKind, MatchParams, ModelKind, Outcome, RelativePose, Result};
 
 use crate::camera_arg::parse_camera;
 use crate::commands::common::extract_one;
@@ -111,43 +108,33 @@ pub fn run(args: &RelposeArgs, ctx: &Ctx) -> Result<Value> {
     let sift = SiftExtractor::new(SiftParams::default())?;
     let (fa, ca) = extract_one(&args.image_a, &spec, &sift)?;
     let (fb, cb) = extract_one(&args.image_b, &spec, &sift)?;
-    let matches =
-        BruteForce::default().match_descriptors(fa.descriptors(), fb.descriptors(), &params)?;
-    let (ka, kb) = (fa.keypoints(), fb.keypoints());
-    let mut pa = Vec::with_capacity(matches.len());
-    let mut pb = Vec::with_capacity(matches.len());
-    for m in &matches {
-        if let (Some(p), Some(q)) = (ka.get(m.query as usize), kb.get(m.train as usize)) {
-            pa.push(Point2::new(f64::from(p.x), f64::from(p.y)));
-            pb.push(Point2::new(f64::from(q.x), f64::from(q.y)));
-        }
-    }
-    let verification = if pa.len() < verifier.min_correspondences() {
-        None
-    } else {
-        let data = match verifier.space() {
-            Space::Bearings => Correspondences::from_cameras(&ca, &cb, pa, pb)?,
-            Space::Pixels => Correspondences::from_pixels(pa, pb)?,
-        };
-        match verifier.verify(&data, args.seed) {
-            Ok(v) => Some(v),
-            Err(e) if e.kind() == topomap_traits::ErrorKind::TooFewSamples => None,
-            Err(e) => {
-                return Err(Error::new(
-                    e.kind(),
-                    format!(
-                        "verifying {} against {}: {}",
-                        args.image_a.display(),
-                        args.image_b.display(),
-                        e.message()
-                    ),
-                ));
-            }
-        }
-    };
-    let outcome = verification.as_ref().map(|v| v.outcome);
-    let inliers = verification.as_ref().map_or(0, |v| v.n_inliers());
-    let model = verification.as_ref().and_then(|v| v.model.as_ref());
+    // The map's own pair evaluation (matching, then the verifier on bearings or pixels; too few
+    // matches or samples give no verification), without a similarity gate.
+    let record = evaluate_pair(
+        (0, &ImageInput::with_camera(&fa, ca.as_dyn())),
+        (1, &ImageInput::with_camera(&fb, cb.as_dyn())),
+        &BruteForce::default(),
+        &*verifier,
+        &params,
+        None,
+        args.seed,
+    )
+    .map_err(|e| {
+        Error::new(
+            e.kind(),
+            format!(
+                "verifying {} against {}: {}",
+                args.image_a.display(),
+                args.image_b.display(),
+                e.message()
+            ),
+        )
+    })?;
+    let matches = &record.matches;
+    let verification = record.verification.as_ref();
+    let outcome = verification.map(|v| v.outcome);
+    let inliers = verification.map_or(0, |v| v.n_inliers());
+    let model = verification.and_then(|v| v.model.as_ref());
     let pose = model.and_then(|m| m.pose.as_ref());
     let (rotation, translation, yaw, heading) = pose_json(pose);
     let value = json!({
