@@ -106,7 +106,8 @@ fn main() {
                 let t0 = Instant::now();
                 let r = c.cluster(&g, ClusterCount::Auto, seed).expect("ncut");
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
-                let ari = topomap_conformance::rooms::adjusted_rand_index(&r.labels, &truth);
+                let ari =
+                    topomap_graph::cluster::adjusted_rand_index(&r.labels, &truth).expect("ari");
                 let good = r.k == k && ari >= 0.9;
                 if !good {
                     println!(

@@ -140,85 +140,9 @@ fn room_edges(g: &mut TestGraph, base: usize, size: usize, mean_deg: f64, rng: &
     }
 }
 
-/// The adjusted Rand index (Hubert & Arabie 1985) of two labellings of the same nodes: 1 for
-/// identical partitions (whatever the label names), ≈ 0 in expectation for independent random
-/// ones, negative when worse than chance. Two partitions that are both all-in-one (or both all
-/// singletons) score 1.
-///
-/// # Panics
-/// When the lengths differ (test-suite code).
-pub fn adjusted_rand_index(a: &[u32], b: &[u32]) -> f64 {
-    assert_eq!(a.len(), b.len(), "adjusted_rand_index: lengths differ");
-    let n = a.len();
-    if n < 2 {
-        return 1.0;
-    }
-    let mut pairs: Vec<(u32, u32)> = a.iter().copied().zip(b.iter().copied()).collect();
-    pairs.sort_unstable();
-    let c2 = |x: usize| (x * x.saturating_sub(1) / 2) as f64;
-    let mut sum_ij = 0.0;
-    let mut i = 0;
-    while i < n {
-        let mut j = i;
-        while j < n && pairs[j] == pairs[i] {
-            j += 1;
-        }
-        sum_ij += c2(j - i);
-        i = j;
-    }
-    let marg = |v: &[u32]| {
-        let mut s = v.to_vec();
-        s.sort_unstable();
-        let mut t = 0.0;
-        let mut i = 0;
-        while i < s.len() {
-            let mut j = i;
-            while j < s.len() && s[j] == s[i] {
-                j += 1;
-            }
-            t += c2(j - i);
-            i = j;
-        }
-        t
-    };
-    let (sa, sb) = (marg(a), marg(b));
-    let total = c2(n);
-    let expected = sa * sb / total;
-    let max = 0.5 * (sa + sb);
-    if (max - expected).abs() < 1e-12 {
-        return 1.0;
-    }
-    (sum_ij - expected) / (max - expected)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ari_of_identical_and_permuted_partitions_is_one() {
-        let a = [0, 0, 1, 1, 2, 2, 2];
-        assert!((adjusted_rand_index(&a, &a) - 1.0).abs() < 1e-12);
-        let b = [5, 5, 0, 0, 1, 1, 1];
-        assert!((adjusted_rand_index(&a, &b) - 1.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn ari_of_random_labellings_is_near_zero() {
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let a: Vec<u32> = (0..5000).map(|_| rng.random_range(0..6)).collect();
-        let b: Vec<u32> = (0..5000).map(|_| rng.random_range(0..6)).collect();
-        let v = adjusted_rand_index(&a, &b);
-        assert!(v.abs() < 0.02, "{v}");
-    }
-
-    #[test]
-    fn ari_of_a_coarser_partition_is_between() {
-        let a = [0, 0, 1, 1, 2, 2, 3, 3];
-        let b = [0, 0, 0, 0, 1, 1, 1, 1];
-        let v = adjusted_rand_index(&a, &b);
-        assert!(v > 0.0 && v < 1.0, "{v}");
-    }
 
     #[test]
     fn rooms_are_connected_sized_and_linked_as_documented() {

@@ -32,7 +32,6 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use topomap_brute::BruteForce;
-use topomap_conformance::rooms::adjusted_rand_index;
 use topomap_geometry::camera::{Cylindrical, CylindricalParams};
 use topomap_graph::build::{ImageInput, evaluate_pair, pair_seed};
 use topomap_graph::cds::{greedy_cds, is_connected_dominating_set};
@@ -380,7 +379,8 @@ fn main() {
         .expect("ncut");
     let t_ncut = t.elapsed().as_secs_f64();
     let truth: Vec<u32> = rooms.iter().map(|&r| r as u32).collect();
-    let ari = adjusted_rand_index(&clusters.labels, &truth);
+    let ari = topomap_graph::cluster::adjusted_rand_index(&clusters.labels, &truth)
+        .expect("same lengths");
     table.push((
         "normalized cut (recursive, k = 7)".into(),
         t_ncut,

@@ -7,8 +7,10 @@
 
 #![allow(clippy::expect_used)] // test helper: failing loudly is intended
 
-use topomap_conformance::rooms::{RoomsParams, adjusted_rand_index, rooms};
-use topomap_graph::cluster::{DEFAULT_SPLIT_THRESHOLD, NcutMode, NcutParams, NormalizedCut};
+use topomap_conformance::rooms::{RoomsParams, rooms};
+use topomap_graph::cluster::{
+    DEFAULT_SPLIT_THRESHOLD, NcutMode, NcutParams, NormalizedCut, adjusted_rand_index,
+};
 use topomap_traits::{ClusterCount, Clusterer};
 
 fn success_rate(clusterer: NormalizedCut) -> f64 {
@@ -21,7 +23,7 @@ fn success_rate(clusterer: NormalizedCut) -> f64 {
             let c = clusterer
                 .cluster(&g, ClusterCount::Auto, seed)
                 .expect("clustering a rooms graph");
-            let ari = adjusted_rand_index(&c.labels, &truth);
+            let ari = adjusted_rand_index(&c.labels, &truth).expect("same lengths");
             let good = c.k == k && ari >= 0.9;
             if !good {
                 println!(

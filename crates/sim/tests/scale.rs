@@ -15,7 +15,6 @@ use std::sync::{Arc, OnceLock};
 use petgraph::graph::{NodeIndex, UnGraph};
 use petgraph::visit::EdgeRef;
 use topomap_brute::BruteForce;
-use topomap_conformance::rooms::adjusted_rand_index;
 use topomap_geometry::camera::{Cylindrical, CylindricalParams};
 use topomap_graph::build::{
     AppearanceGraph, BuildParams, CandidatePairs, ImageInput, build_appearance_graph_with,
@@ -23,6 +22,7 @@ use topomap_graph::build::{
 };
 use topomap_graph::cds::{greedy_cds, is_connected_dominating_set};
 use topomap_graph::cluster::NormalizedCut;
+use topomap_graph::cluster::adjusted_rand_index;
 use topomap_graph::hier::{HierParams, HierarchicalPlanner};
 use topomap_graph::similarity::{Appearance, InlierRatio};
 use topomap_sim::floorplan::FloorPlan;
@@ -348,8 +348,11 @@ fn normalized_cut_places_agree_with_the_rooms() {
     let kway = NormalizedCut::kway()
         .cluster(&g, ClusterCount::Fixed(k), 9)
         .unwrap();
-    println!("k-way ARI {:.3}", adjusted_rand_index(&kway.labels, &truth));
-    let ari = adjusted_rand_index(&c.labels, &truth);
+    println!(
+        "k-way ARI {:.3}",
+        adjusted_rand_index(&kway.labels, &truth).unwrap()
+    );
+    let ari = adjusted_rand_index(&c.labels, &truth).unwrap();
     println!("normalized cut, k = {k}: ARI {ari:.3} against the rooms");
     assert!(ari > 0.8, "ARI {ari}");
 }

@@ -915,6 +915,31 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    #[test]
+    fn ari_of_identical_and_permuted_partitions_is_one() {
+        let a = [0, 0, 1, 1, 2, 2, 2];
+        assert!((adjusted_rand_index(&a, &a).unwrap() - 1.0).abs() < 1e-12);
+        let b = [5, 5, 0, 0, 1, 1, 1];
+        assert!((adjusted_rand_index(&a, &b).unwrap() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn ari_of_random_labellings_is_near_zero() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let a: Vec<u32> = (0..5000).map(|_| rng.random_range(0..6)).collect();
+        let b: Vec<u32> = (0..5000).map(|_| rng.random_range(0..6)).collect();
+        let v = adjusted_rand_index(&a, &b).unwrap();
+        assert!(v.abs() < 0.02, "{v}");
+    }
+
+    #[test]
+    fn ari_of_a_coarser_partition_is_between() {
+        let a = [0, 0, 1, 1, 2, 2, 3, 3];
+        let b = [0, 0, 0, 0, 1, 1, 1, 1];
+        let v = adjusted_rand_index(&a, &b).unwrap();
+        assert!(v > 0.0 && v < 1.0, "{v}");
+    }
+
     fn id(e: petgraph::graph::EdgeReference<'_, f64>) -> f64 {
         *e.weight()
     }
