@@ -62,7 +62,8 @@ pub const CLUSTERER_NAMES: [&str; 2] = ["ncut-recursive", "ncut-kway"];
 /// Registry names of the planners.
 pub const PLANNER_NAMES: [&str; 3] = ["dijkstra", "bfs", "hierarchical"];
 
-fn not_found(kind: &str, name: &str, known: &[&str]) -> Error {
+/// The `NotFound` error of an unknown registry name, listing the known ones.
+pub(crate) fn not_found(kind: &str, name: &str, known: &[&str]) -> Error {
     Error::new(
         ErrorKind::NotFound,
         format!("unknown {kind} {name:?}; known: {known:?}"),

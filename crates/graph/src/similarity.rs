@@ -27,7 +27,7 @@
 //! ```
 
 use topomap_robust::sigma::is_edge_under_global_cut;
-use topomap_traits::{Error, ErrorKind, Outcome, PairEvidence, Result, Similarity, Verification};
+use topomap_traits::{Error, Outcome, PairEvidence, Result, Similarity, Verification};
 
 /// Registry names of the measures, in the order of [`similarity_by_name`].
 pub const SIMILARITY_NAMES: [&str; 4] = ["binary", "inlier-ratio", "inlier-count", "appearance"];
@@ -41,9 +41,10 @@ pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
         "inlier-ratio" => Ok(Box::new(InlierRatio::default())),
         "inlier-count" => Ok(Box::new(InlierCount::default())),
         "appearance" => Ok(Box::new(Appearance::default())),
-        _ => Err(Error::new(
-            ErrorKind::NotFound,
-            format!("unknown similarity {name:?}; known: {SIMILARITY_NAMES:?}"),
+        _ => Err(crate::registry::not_found(
+            "similarity",
+            name,
+            &SIMILARITY_NAMES,
         )),
     }
 }
@@ -237,6 +238,7 @@ impl Similarity for Appearance {
 mod tests {
     use super::*;
     use nalgebra_free::model;
+    use topomap_traits::ErrorKind;
 
     mod nalgebra_free {
         use topomap_traits::{ModelKind, TwoViewModel};

@@ -64,7 +64,7 @@ impl NavMap {
             }
         }
         for (i, f) in features.iter().enumerate() {
-            check_features(f, &format!("map image {i}"))?;
+            f.check_finite(&format!("map image {i}"))?;
         }
         Ok(NavMap {
             features,
@@ -102,11 +102,6 @@ impl NavMap {
     pub fn neighbourhood(&self, node: usize, hops: usize) -> Vec<usize> {
         graph_neighbourhood(&self.graph, node, hops)
     }
-}
-
-/// Checks that every keypoint of `f` is finite; `what` names the input in the message.
-pub(crate) fn check_features(f: &FeatureSet<Sift>, what: &str) -> Result<()> {
-    f.check_finite(what)
 }
 
 /// Checks an odometry reading: finite numbers, distance ≥ 0.

@@ -8,8 +8,8 @@ use topomap_traits::{Error, FeatureSet, Motion, NavStatus, NavStep, Navigator, R
 
 use crate::filter::{HeadingFilter, clamp_abs};
 use crate::map::{
-    Approach, Comparison, NavMap, Perception, StopRule, best_match, check_features, check_odometry,
-    drivable_links, graph_neighbourhood,
+    Approach, Comparison, NavMap, Perception, StopRule, best_match, check_odometry, drivable_links,
+    graph_neighbourhood,
 };
 
 /// Forward step per control cycle, metres.
@@ -361,7 +361,7 @@ impl Navigator for SubgoalNavigator {
     }
 
     fn step(&mut self, view: &FeatureSet<Sift>, odometry: Option<&Motion>) -> Result<NavStep> {
-        check_features(view, "view")?;
+        view.check_finite("view")?;
         check_odometry(odometry)?;
         if self.arrived {
             return Ok(self.arrived_step());

@@ -9,9 +9,7 @@ use topomap_traits::{
 };
 
 use crate::filter::{limit_direction_and_turn, wrap_angle};
-use crate::map::{
-    Approach, Comparison, NavMap, Perception, StopRule, best_match, check_features, check_odometry,
-};
+use crate::map::{Approach, Comparison, NavMap, Perception, StopRule, best_match, check_odometry};
 use crate::subgoal::DEFAULT_STEP_DISTANCE;
 
 /// Largest change of the travel direction per step, degrees (the image-collections paper).
@@ -292,7 +290,7 @@ impl Navigator for WaypointFollower {
     }
 
     fn step(&mut self, view: &FeatureSet<Sift>, odometry: Option<&Motion>) -> Result<NavStep> {
-        check_features(view, "view")?;
+        view.check_finite("view")?;
         check_odometry(odometry)?;
         if self.arrived {
             return Ok(NavStep {
