@@ -34,7 +34,7 @@ pub const SIMILARITY_NAMES: [&str; 4] = ["binary", "inlier-ratio", "inlier-count
 
 /// The measure called `name` (see [`SIMILARITY_NAMES`]) with its default parameters.
 ///
-/// Errors: [`ErrorKind::NotFound`] for an unknown name.
+/// Errors: [`ErrorKind::NotFound`](topomap_traits::ErrorKind::NotFound) for an unknown name.
 pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
     match name {
         "binary" => Ok(Box::new(Binary)),
@@ -63,7 +63,7 @@ fn usable<'a>(e: &PairEvidence<'a>) -> Option<&'a Verification> {
 /// more than 8 inliers have a residual within 2.5 σ_global
 /// ([`topomap_robust::sigma::is_edge_under_global_cut`]), else 0.
 ///
-/// Needs [`PairEvidence::sigma_global`]; errors with [`ErrorKind::InvalidParameter`] when it is
+/// Needs [`PairEvidence::sigma_global`]; errors with [`ErrorKind::InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter) when it is
 /// missing, negative or not finite (checked even without a verification, so a misconfigured pipeline
 /// fails on the first pair).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -119,7 +119,7 @@ impl Similarity for InlierRatio {
     fn name(&self) -> &str {
         "inlier-ratio"
     }
-    /// Errors: a negative or non-finite threshold ([`ErrorKind::InvalidParameter`]).
+    /// Errors: a negative or non-finite threshold ([`ErrorKind::InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)).
     fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
         if !(self.threshold.is_finite() && self.threshold >= 0.0) {
             return Err(Error::invalid(format!(
