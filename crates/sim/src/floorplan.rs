@@ -12,6 +12,9 @@
 use serde::{Deserialize, Serialize};
 use topomap_traits::{Error, Result};
 
+use crate::texture::{FixtureKind, FloorStyle, WallStyle};
+use crate::world::Edge;
+
 /// Tolerance (metres) for "two room edges lie on the same line" and "a door lies on a wall".
 pub const PLAN_EPS: f64 = 1e-6;
 
@@ -47,6 +50,57 @@ pub struct Room {
     /// Brightness of the room's light, 1 = nominal.
     #[serde(default = "one")]
     pub light: f64,
+    /// The wall family, overriding the one `style` picks (`style % 4`, see
+    /// [`WallStyle::of`](crate::texture::WallStyle::of)); `None`: from `style`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall: Option<WallStyle>,
+    /// The floor family.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub floor: FloorStyle,
+    /// Rows of identical windows or closed doors on the room's walls (a wall with fixtures hangs
+    /// no posters).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fixtures: Vec<Fixture>,
+}
+
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
+
+/// A row of identical windows or closed doors along one wall of a room: on each free stretch of
+/// the wall (between openings, away from the corners), as many as fit `spacing` metres apart
+/// (centre to centre), centred on the stretch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fixture {
+    /// What hangs there.
+    pub kind: FixtureKind,
+    /// Which wall of the room.
+    pub side: Edge,
+    /// Centre-to-centre distance, metres (at least `width`).
+    pub spacing: f64,
+    /// Width of each, metres.
+    pub width: f64,
+    /// Heights of the bottom and top edges, metres.
+    pub z: [f64; 2],
+}
+
+impl Room {
+    /// A room of kind [`RoomKind::Room`] with light 1, the wall and floor families of `style` and
+    /// no fixtures.
+    pub fn new(name: &str, min: [f64; 2], max: [f64; 2], poster_set: u32, style: u32) -> Room {
+        Room {
+            name: name.to_string(),
+            min,
+            max,
+            kind: RoomKind::Room,
+            poster_set,
+            style,
+            light: 1.0,
+            wall: None,
+            floor: FloorStyle::Mixed,
+            fixtures: Vec::new(),
+        }
+    }
 }
 
 fn one() -> f64 {
@@ -159,23 +213,10 @@ impl FloorPlan {
     /// posters look alike; every other room has its own posters and all rooms have their own wall
     /// styles. About 210 m² of floor.
     pub fn office() -> FloorPlan {
-        let room = |name: &str, min: [f64; 2], max: [f64; 2], poster_set: u32, style: u32| Room {
-            name: name.to_string(),
-            min,
-            max,
-            kind: RoomKind::Room,
-            poster_set,
-            style,
-            light: 1.0,
-        };
+        let room = Room::new;
         let mut rooms = vec![Room {
-            name: "corridor".to_string(),
-            min: [0.0, 0.0],
-            max: [18.0, 2.0],
             kind: RoomKind::Corridor,
-            poster_set: 0,
-            style: 0,
-            light: 1.0,
+            ..Room::new("corridor", [0.0, 0.0], [18.0, 2.0], 0, 0)
         }];
         rooms.push(room("office N1", [0.0, 2.0], [6.0, 7.0], 1, 1));
         rooms.push(room("office N2", [6.0, 2.0], [12.0, 7.0], 2, 2));

@@ -24,8 +24,10 @@
 //!   images with any thread count.
 #![deny(missing_docs)]
 
+pub mod covis;
 pub mod drive;
 pub mod floorplan;
+pub mod generate;
 pub mod landmarks;
 pub mod paths;
 pub mod pose;

@@ -488,21 +488,13 @@ pub fn shortest_path(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::floorplan::{Door, Room, RoomKind};
+    use crate::floorplan::{Door, Room};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
     use topomap_traits::{ErrorKind, HasErrorKind};
 
     fn two_rooms(door_width: f64) -> FloorPlan {
-        let room = |name: &str, min, max| Room {
-            name: name.into(),
-            min,
-            max,
-            kind: RoomKind::Room,
-            poster_set: 0,
-            style: 0,
-            light: 1.0,
-        };
+        let room = |name: &str, min, max| Room::new(name, min, max, 0, 0);
         FloorPlan {
             name: "two".into(),
             wall_height: 2.5,

@@ -76,6 +76,9 @@ pub struct RenderParams {
     pub ground_truth: bool,
 }
 
+/// Value, depth, surface and world point of one pixel's centre ray.
+type CentreHit = (f32, f32, Surface, [f32; 3]);
+
 impl Default for RenderParams {
     fn default() -> Self {
         RenderParams {
@@ -151,6 +154,9 @@ pub struct View {
     pub depth: Option<Vec<f32>>,
     /// What each pixel's centre ray hits, row-major; with [`RenderParams::ground_truth`].
     pub surfaces: Option<Vec<Surface>>,
+    /// Where each pixel's centre ray hits, `[x, y, z]` in the world (metres), row-major; with
+    /// [`RenderParams::ground_truth`]. See [`crate::covis`] for what two views share.
+    pub points: Option<Vec<[f32; 3]>>,
 }
 
 /// A person prepared for rendering.
@@ -216,7 +222,7 @@ impl World {
         let light = scene.lighting;
         let room_lights = light.room_lights;
         // Pass 1: the centre ray of every pixel (value, depth, surface).
-        let first: Vec<Vec<(f32, f32, Surface)>> = (0..ht)
+        let first: Vec<Vec<CentreHit>> = (0..ht)
             .into_par_iter()
             .map(|row| {
                 (0..w)
@@ -224,7 +230,9 @@ impl World {
                         let b = rays.get(row * w + col).copied().unwrap_or([0.0, 0.0, 1.0]);
                         let d = r * Vector3::from(b);
                         let s = self.cast(start, o, [d.x, d.y, d.z], &people, res, room_lights);
-                        (s.value, s.hit.distance as f32, s.hit.surface)
+                        let p = s.hit.point;
+                        let point = [p[0] as f32, p[1] as f32, p[2] as f32];
+                        (s.value, s.hit.distance as f32, s.hit.surface, point)
                     })
                     .collect()
             })
@@ -241,11 +249,11 @@ impl World {
             .map(|row| {
                 let mut out = Vec::with_capacity(w);
                 for col in 0..w {
-                    let (v0, _, s0) = first.get(row).and_then(|r| r.get(col)).copied().unwrap_or((
-                        0.0,
-                        0.0,
-                        Surface::Nothing,
-                    ));
+                    let (v0, _, s0, _) = first
+                        .get(row)
+                        .and_then(|r| r.get(col))
+                        .copied()
+                        .unwrap_or((0.0, 0.0, Surface::Nothing, [0.0; 3]));
                     let edge = n > 1
                         && (all || {
                             let left = if col > 0 {
@@ -294,14 +302,15 @@ impl World {
             .collect::<Result<_>>()?;
         let pixels: Vec<f32> = rows.into_iter().flatten().collect();
         let image = GrayImage::new(w as u32, ht as u32, pixels)?.with_horizontal_wrap(wraps);
-        let (depth, surfaces) = if params.ground_truth {
+        let (depth, surfaces, points) = if params.ground_truth {
             let flat = first.iter().flatten();
             (
                 Some(flat.clone().map(|p| p.1).collect()),
-                Some(flat.map(|p| p.2).collect()),
+                Some(flat.clone().map(|p| p.2).collect()),
+                Some(flat.map(|p| p.3).collect()),
             )
         } else {
-            (None, None)
+            (None, None, None)
         };
         Ok(View {
             image,
@@ -309,6 +318,7 @@ impl World {
             room: self.plan.room_at(pose.position()),
             depth,
             surfaces,
+            points,
         })
     }
 

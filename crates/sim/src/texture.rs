@@ -9,8 +9,13 @@
 //!
 //! Generators:
 //! - [`wall_texture`]: four styles chosen by `style % 4` (plaster noise, wood panelling, brick,
-//!   wallpaper), their colours and scales from the seed; tileable.
-//! - [`floor_texture`] (tiles or carpet), [`ceiling_texture`] (panels with lamps); tileable.
+//!   wallpaper), their colours and scales from the seed; tileable. [`wall_texture_of`] also makes
+//!   the periodic families (bricks that all look alike, tiles) and a photographic one
+//!   ([`dead_leaves`]).
+//! - [`floor_texture`] (tiles or carpet; [`floor_texture_of`]: periodic tiles, chequerboard),
+//!   [`ceiling_texture`] (panels with lamps); tileable.
+//! - [`fixture_picture`]: the one window and the one closed door of a building, repeated along
+//!   its walls.
 //! - [`poster_picture`]: rich, high-contrast pictures (fractal-noise "photos", ellipses,
 //!   rectangles, stripe patches, glyph-like text lines, a frame) with structure at several scales;
 //!   picture `j` of poster set `s` is a function of `(plan seed, s, j)` only.
@@ -349,17 +354,67 @@ fn tile_wh(width: usize, height: usize, f: impl Fn(f32, f32) -> f32 + Sync) -> V
 // Surfaces
 // ---------------------------------------------------------------------------------------------
 
-/// The four wall styles; [`wall_texture`] picks `style % 4`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// The wall styles. [`wall_texture`] picks one of the first four by `style % 4`; the periodic and
+/// photographic families are chosen by name ([`Room::wall`](crate::floorplan::Room::wall)).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
 pub enum WallStyle {
     /// Painted plaster with soft noise and speckles.
     Plaster,
     /// Vertical wooden planks with grain.
     Wood,
-    /// Brick courses with mortar joints.
+    /// Brick courses with mortar joints, each brick its own shade.
     Brick,
-    /// A repeating wallpaper motif.
+    /// A repeating wallpaper motif (with variations and missing motifs).
     Wallpaper,
+    /// Brick courses whose bricks all look alike (a shade variation of a few per cent): a
+    /// periodic wall, on which the ratio test fails and repeated features match the wrong brick.
+    PeriodicBrick,
+    /// Square glazed tiles with grout, all alike: periodic in both directions.
+    Tiles,
+    /// A "photographic" wall: a dead-leaves picture (occluding discs with a power-law size
+    /// distribution, the model of natural-image statistics of Lee, Mumford and Huang 2001) under
+    /// soft shading; no repeats.
+    Photo,
+}
+
+/// The floor styles. The default ([`FloorStyle::Mixed`]) picks tiles with random shades or
+/// carpet from the seed.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum FloorStyle {
+    /// Tiles with random shades, or carpet (fine fractal noise), from the seed.
+    #[default]
+    Mixed,
+    /// Identical tiles with grout lines: periodic.
+    PeriodicTiles,
+    /// A chequerboard of two tile shades: periodic.
+    Checker,
+}
+
+/// What a [`Fixture`](crate::floorplan::Fixture) shows: the same picture for every fixture of that
+/// kind in the building, like the windows and doors of a real one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FixtureKind {
+    /// A window: a frame with 2 × 3 panes of a bright, slightly graded sky.
+    Window,
+    /// A closed door: a dark leaf with four inset panels and a handle.
+    Door,
 }
 
 impl WallStyle {
@@ -374,16 +429,64 @@ impl WallStyle {
     }
 }
 
-/// A tileable wall texture of [`SURFACE_TEXELS`]² texels for room style `style` of the plan with
-/// seed `plan_seed`. The style family is `style % 4` ([`WallStyle`]); brightness, scale and
-/// pattern details come from `hash(plan_seed, style)`. Complexity O(SURFACE_TEXELS²).
+/// A tileable wall texture of [`WALL_TEXELS`] for room style `style` of the plan with seed
+/// `plan_seed`. The style family is `style % 4` ([`WallStyle::of`]); brightness, scale and
+/// pattern details come from `hash(plan_seed, style)`. Complexity O(texels).
 pub fn wall_texture(plan_seed: u64, style: u32) -> Result<Texture> {
+    wall_texture_of(plan_seed, style, WallStyle::of(style))
+}
+
+/// Row, column and position inside the brick of texel `(x, y)` in a running bond of bricks
+/// `bw` × `bh` texels (odd rows shifted by half a brick).
+fn brick_cell(x: f32, y: f32, bw: f32, bh: f32) -> (f32, f32, f32, f32) {
+    let r = (y / bh).floor();
+    let off = if (r as i64) % 2 == 1 { 0.5 * bw } else { 0.0 };
+    let xx = x + off;
+    let c = (xx / bw).floor();
+    (r, c, xx / bw - c, y / bh - r)
+}
+
+/// [`wall_texture`] of the family `family` (any [`WallStyle`]), details from
+/// `hash(plan_seed, style)`.
+pub fn wall_texture_of(plan_seed: u64, style: u32, family: WallStyle) -> Result<Texture> {
     let n = SURFACE_TEXELS;
     let (tw, th) = WALL_TEXELS;
     let seed = hash3(plan_seed, 0x57A1, u64::from(style));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let base: f32 = rng.random_range(0.45..0.75);
-    let texels = match WallStyle::of(style) {
+    let texels = match family {
+        WallStyle::PeriodicBrick => {
+            let bw = [32.0f32, 42.67, 64.0][rng.random_range(0..3usize)];
+            let rows = [12u32, 16, 24][rng.random_range(0..3usize)];
+            let bh = n as f32 / rows as f32;
+            let bw = n as f32 / (n as f32 / bw).round();
+            let mortar: f32 = rng.random_range(0.7..0.9);
+            tile_wh(tw, th, |x, y| {
+                let (r, c, fx, fy) = brick_cell(x, y, bw, bh);
+                if fx < 2.5 / bw || fy < 2.5 / bh {
+                    return mortar;
+                }
+                // A few per cent of shade per brick and a faint grain: bricks look alike.
+                let shade = unit_hash(hash3(seed, r as u64, c as u64)) - 0.5;
+                base * 0.75 + 0.04 * shade + 0.03 * (fbm_free(seed ^ 3, x, y, n, 16, 2, 0.5) - 0.5)
+            })
+        }
+        WallStyle::Tiles => {
+            let per = [8u32, 12, 16][rng.random_range(0..3usize)];
+            let cell = n as f32 / per as f32;
+            let grout: f32 = if base > 0.6 { base - 0.3 } else { base + 0.25 };
+            tile_wh(tw, th, |x, y| {
+                let (fx, fy) = ((x / cell).fract(), (y / cell).fract());
+                if fx < 0.06 || fy < 0.06 {
+                    return grout;
+                }
+                // A glaze highlight in the same corner of every tile.
+                let (dx, dy) = (fx - 0.3, fy - 0.3);
+                base + 0.12 * (-(dx * dx + dy * dy) * 18.0).exp()
+                    + 0.015 * (unit_hash(hash3(seed, x as u64, y as u64)) - 0.5)
+            })
+        }
+        WallStyle::Photo => dead_leaves(seed, tw, th, rng.random_range(1.5..3.0), 140.0),
         WallStyle::Plaster => {
             let amp: f32 = rng.random_range(0.10..0.2);
             tile_wh(tw, th, |x, y| {
@@ -417,11 +520,7 @@ pub fn wall_texture(plan_seed: u64, style: u32) -> Result<Texture> {
             let bw = n as f32 / (n as f32 / bw).round();
             let mortar: f32 = rng.random_range(0.75..0.9);
             tile_wh(tw, th, |x, y| {
-                let r = (y / bh).floor();
-                let off = if (r as i64) % 2 == 1 { 0.5 * bw } else { 0.0 };
-                let xx = x + off;
-                let c = (xx / bw).floor();
-                let (fx, fy) = (xx / bw - c, y / bh - r);
+                let (r, c, fx, fy) = brick_cell(x, y, bw, bh);
                 if fx < 2.0 / bw || fy < 2.0 / bh {
                     return mortar + 0.05 * (unit_hash(hash3(seed, x as u64, y as u64)) - 0.5);
                 }
@@ -468,11 +567,37 @@ pub fn wall_texture(plan_seed: u64, style: u32) -> Result<Texture> {
 /// A floor texture ([`FLOOR_TEXELS`] texels, no repeats within 8 m) for room style `style`: tiles with
 /// random shades and grout for even `hash`, carpet (fine fractal noise) otherwise.
 pub fn floor_texture(plan_seed: u64, style: u32) -> Result<Texture> {
+    floor_texture_of(plan_seed, style, FloorStyle::Mixed)
+}
+
+/// [`floor_texture`] of the family `family`; [`FloorStyle::PeriodicTiles`] and
+/// [`FloorStyle::Checker`] repeat every tile (two tiles) exactly.
+pub fn floor_texture_of(plan_seed: u64, style: u32, family: FloorStyle) -> Result<Texture> {
     let n = SURFACE_TEXELS;
     let (tw, th) = FLOOR_TEXELS;
     let seed = hash3(plan_seed, 0xF100, u64::from(style));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let base: f32 = rng.random_range(0.3..0.6);
+    if family != FloorStyle::Mixed {
+        let per = [8u32, 16][rng.random_range(0..2usize)];
+        let cell = n as f32 / per as f32;
+        let other = if base > 0.45 { base - 0.25 } else { base + 0.3 };
+        let checker = family == FloorStyle::Checker;
+        let texels = tile_wh(tw, th, |x, y| {
+            let (cx, cy) = (fast_floor(x / cell) as i64, fast_floor(y / cell) as i64);
+            let (fx, fy) = ((x / cell).fract(), (y / cell).fract());
+            if !checker && (fx < 0.04 || fy < 0.04) {
+                return base * 0.5;
+            }
+            let v = if checker && (cx + cy).rem_euclid(2) == 1 {
+                other
+            } else {
+                base
+            };
+            v + 0.01 * (unit_hash(hash3(seed, x as u64, y as u64)) - 0.5)
+        });
+        return Texture::new(tw, th, texels, true);
+    }
     let texels = if rng.random_bool(0.5) {
         let per = [4u32, 8][rng.random_range(0..2usize)];
         let cell = n as f32 / per as f32;
@@ -697,6 +822,114 @@ pub fn poster_picture(plan_seed: u64, set: u32, picture: u32) -> Result<Texture>
         }
     }
     Texture::new(n, n, out, false)
+}
+
+/// A dead-leaves picture of `width × height` texels: discs of radius `r ∈ [r_min, r_max]` texels
+/// with density `∝ r⁻³` (scale invariance), uniform grey levels, dropped front to back until the
+/// picture is covered (at most 400 000 discs), under a soft fractal shading. The model of natural
+/// image statistics of Lee, Mumford and Huang (2001): "photographic" structure at every scale,
+/// never repeating. Deterministic in `seed`. Complexity O(width · height · log(r_max / r_min)).
+pub fn dead_leaves(seed: u64, width: usize, height: usize, r_min: f32, r_max: f32) -> Vec<f32> {
+    let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed ^ 0xDEAD_1EAF));
+    let mut img = vec![f32::NAN; width * height];
+    let mut uncovered = width * height;
+    let (a, b) = (r_min.max(0.5), r_max.max(r_min.max(0.5) + 0.5));
+    // Inverse CDF of p(r) ∝ r⁻³ on [a, b].
+    let (ia, ib) = (1.0 / (a * a), 1.0 / (b * b));
+    let mut drops = 0usize;
+    while uncovered > 0 && drops < 400_000 {
+        drops += 1;
+        let u: f32 = rng.random();
+        let r = 1.0 / (ia - u * (ia - ib)).sqrt();
+        let cx: f32 = rng.random_range(-r..width as f32 + r);
+        let cy: f32 = rng.random_range(-r..height as f32 + r);
+        let v: f32 = rng.random_range(0.05..0.95);
+        let (x0, x1) = (
+            (cx - r).max(0.0) as usize,
+            ((cx + r).max(0.0) as usize).min(width - 1),
+        );
+        let (y0, y1) = (
+            (cy - r).max(0.0) as usize,
+            ((cy + r).max(0.0) as usize).min(height - 1),
+        );
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (dx, dy) = (x as f32 + 0.5 - cx, y as f32 + 0.5 - cy);
+                if dx * dx + dy * dy <= r * r
+                    && let Some(p) = img.get_mut(y * width + x)
+                    && p.is_nan()
+                {
+                    *p = v;
+                    uncovered -= 1;
+                }
+            }
+        }
+    }
+    let n = SURFACE_TEXELS;
+    img.iter_mut().enumerate().for_each(|(i, p)| {
+        let (x, y) = ((i % width) as f32 + 0.5, (i / width) as f32 + 0.5);
+        let shade = 0.85 + 0.3 * (fbm_free(seed, x, y, n, 2, 3, 0.5) - 0.5);
+        *p = clamp01(if p.is_nan() { 0.5 } else { *p } * shade);
+    });
+    img
+}
+
+/// The picture of fixture `kind` in the plan with seed `plan_seed` ([`POSTER_TEXELS`]², not
+/// tiling): every window (door) of a building shows the same one. Complexity O(POSTER_TEXELS²).
+pub fn fixture_picture(plan_seed: u64, kind: FixtureKind) -> Result<Texture> {
+    let n = POSTER_TEXELS;
+    let nf = n as f32;
+    let seed = hash3(plan_seed ^ 0xF1C5, kind as u64, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let frame: f32 = rng.random_range(0.15..0.35);
+    let texels: Vec<f32> = match kind {
+        FixtureKind::Window => {
+            let sky: f32 = rng.random_range(0.8..0.95);
+            (0..n * n)
+                .map(|i| {
+                    let (x, y) = ((i % n) as f32 + 0.5, (i / n) as f32 + 0.5);
+                    let (fx, fy) = (x / nf, y / nf);
+                    let border = 0.06;
+                    let mullion = |f: f32, k: f32| ((f * k).fract() < 0.04 * k) && f > border;
+                    if fx < border || fy < border || fx > 1.0 - border || fy > 1.0 - border {
+                        frame
+                    } else if mullion(fx, 2.0) || mullion(fy, 3.0) {
+                        frame + 0.05
+                    } else {
+                        sky - 0.15 * fy
+                            + 0.02 * (value_noise(seed, x * 0.05, y * 0.05, u32::MAX) - 0.5)
+                    }
+                })
+                .collect()
+        }
+        FixtureKind::Door => {
+            let leaf: f32 = rng.random_range(0.25..0.5);
+            (0..n * n)
+                .map(|i| {
+                    let (x, y) = ((i % n) as f32 + 0.5, (i / n) as f32 + 0.5);
+                    let (fx, fy) = (x / nf, y / nf);
+                    let panel = |a: f32, b: f32, f: f32| f > a && f < b;
+                    let inset = (panel(0.15, 0.45, fx) || panel(0.55, 0.85, fx))
+                        && (panel(0.08, 0.45, fy) || panel(0.55, 0.92, fy));
+                    let rim = (panel(0.13, 0.47, fx) || panel(0.53, 0.87, fx))
+                        && (panel(0.06, 0.47, fy) || panel(0.53, 0.94, fy));
+                    let (hx, hy) = (fx - 0.9, fy - 0.5);
+                    if !(0.03..=0.97).contains(&fx) || fy < 0.02 {
+                        frame
+                    } else if hx * hx + 0.2 * hy * hy < 0.0009 {
+                        0.9
+                    } else if inset {
+                        leaf + 0.08
+                    } else if rim {
+                        leaf - 0.12
+                    } else {
+                        leaf + 0.01 * (value_noise(seed, x * 0.5, y * 0.02, u32::MAX) - 0.5)
+                    }
+                })
+                .collect()
+        }
+    };
+    Texture::new(n, n, texels, false)
 }
 
 /// The unwrapped surface of person `seed`: 128 texels around × 256 texels from head (row 0) to

@@ -23,7 +23,8 @@ use topomap_traits::{Error, Result};
 
 use crate::floorplan::{FloorPlan, PLAN_EPS, Room};
 use crate::texture::{
-    POSTER_TEXELS, Texture, ceiling_texture, floor_texture, hash3, poster_picture, wall_texture,
+    FixtureKind, FloorStyle, POSTER_TEXELS, Texture, WallStyle, ceiling_texture, fixture_picture,
+    floor_texture_of, hash3, poster_picture, wall_texture_of,
 };
 
 /// Parameters of a [`World`] (how textures and posters are laid out).
@@ -113,7 +114,8 @@ impl WorldParams {
 }
 
 /// One of the four edges of a rectangular room.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Edge {
     /// `y = min.y`.
     South,
@@ -217,13 +219,19 @@ pub struct PlacedPoster {
     pub u: [f64; 2],
     /// Heights of its bottom and top edges, metres.
     pub z: [f64; 2],
-    /// Its poster set.
+    /// Its poster set ([`FIXTURE_SET`] for a fixture).
     pub set: u32,
-    /// Its picture index within the set.
+    /// Its picture index within the set (the kind's index for a fixture).
     pub picture: u32,
+    /// The fixture it is, when it is one of a row of identical windows or doors
+    /// ([`Room::fixtures`](crate::floorplan::Room::fixtures)) rather than a poster.
+    pub fixture: Option<FixtureKind>,
     /// Index of its texture in the world.
     pub(crate) texture: usize,
 }
+
+/// The [`PlacedPoster::set`] of fixtures (no room's poster set).
+pub const FIXTURE_SET: u32 = u32::MAX;
 
 impl PlacedPoster {
     /// The world position `[x, y, z]` of its centre.
@@ -430,35 +438,44 @@ impl World {
             }
         }
 
-        // Texture jobs: surfaces per style, then posters.
+        // Texture jobs: walls, floors and ceilings per style (and family), then pictures.
+        let wall_key = |r: &Room| (r.style, r.wall.unwrap_or(WallStyle::of(r.style)));
+        let floor_key = |r: &Room| (r.style, r.floor);
+        let mut wall_keys: Vec<(u32, WallStyle)> = plan.rooms.iter().map(wall_key).collect();
+        dedup_keys(&mut wall_keys);
+        let mut floor_keys: Vec<(u32, FloorStyle)> = plan.rooms.iter().map(floor_key).collect();
+        dedup_keys(&mut floor_keys);
         let mut styles: Vec<u32> = plan.rooms.iter().map(|r| r.style).collect();
-        styles.sort_unstable();
-        styles.dedup();
-        let style_index = |s: u32| styles.iter().position(|&t| t == s).unwrap_or(0);
+        dedup_keys(&mut styles);
 
         // Poster placement.
         let mut posters: Vec<PlacedPoster> = Vec::new();
         let mut room_posters: Vec<[Vec<usize>; 4]> =
             plan.rooms.iter().map(|_| Default::default()).collect();
-        let mut pictures: Vec<(u32, u32)> = Vec::new();
+        let mut pictures: Vec<Picture> = Vec::new();
+        let n_surface = wall_keys.len() + floor_keys.len() + styles.len();
+        let mut picture_texture = |key: Picture| {
+            let idx = match pictures.iter().position(|&q| q == key) {
+                Some(i) => i,
+                None => {
+                    pictures.push(key);
+                    pictures.len() - 1
+                }
+            };
+            n_surface + idx
+        };
         for (r, room) in plan.rooms.iter().enumerate() {
             let first = posters.len();
             for edge in Edge::ALL {
+                if room.fixtures.iter().any(|f| f.side == edge) {
+                    continue; // a wall with fixtures hangs no posters
+                }
                 let mut rng = ChaCha8Rng::seed_from_u64(hash3(
                     plan.seed,
                     0x905_7E7 + r as u64,
                     edge.index() as u64,
                 ));
-                let len = edge.length(room);
-                // Free stretches between the openings.
-                let mut free = Vec::new();
-                let mut start = 0.0;
-                for o in &openings[r][edge.index()] {
-                    free.push((start, o.lo));
-                    start = o.hi;
-                }
-                free.push((start, len));
-                for (a, b) in free {
+                for (a, b) in free_stretches(edge.length(room), &openings[r][edge.index()]) {
                     let (a, b) = (a + params.margin, b - params.margin);
                     let l = b - a;
                     if l < params.poster_width[0] {
@@ -498,6 +515,7 @@ impl World {
                             z: [z0, z1],
                             set: room.poster_set,
                             picture: 0,
+                            fixture: None,
                             texture: 0,
                         });
                         room_posters[r][edge.index()].push(posters.len() - 1);
@@ -512,42 +530,67 @@ impl World {
             )));
             for (p, pic) in posters[first..].iter_mut().zip(order) {
                 p.picture = pic;
-                let key = (p.set, pic);
-                let idx = match pictures.iter().position(|&q| q == key) {
-                    Some(i) => i,
-                    None => {
-                        pictures.push(key);
-                        pictures.len() - 1
+                p.texture = picture_texture(Picture::Poster(p.set, pic));
+            }
+            // Fixtures: evenly spaced rows on their walls' free stretches.
+            for (k, f) in room.fixtures.iter().enumerate() {
+                check_fixture(f).map_err(|m| {
+                    Error::invalid(format!("room {r} ({}), fixture {k}: {m}", room.name))
+                })?;
+                let edge = f.side;
+                let texture = picture_texture(Picture::Fixture(f.kind));
+                let z = [f.z[0].max(0.0), f.z[1].min(plan.wall_height)];
+                for (a, b) in free_stretches(edge.length(room), &openings[r][edge.index()]) {
+                    let (a, b) = (a + params.margin, b - params.margin);
+                    if b - a < f.width {
+                        continue;
                     }
-                };
-                p.texture = 3 * styles.len() + idx;
+                    let count = ((b - a - f.width) / f.spacing + 1e-9).floor() as usize + 1;
+                    let total = (count - 1) as f64 * f.spacing + f.width;
+                    let start = a + 0.5 * (b - a - total);
+                    for i in 0..count {
+                        let u0 = start + i as f64 * f.spacing;
+                        posters.push(PlacedPoster {
+                            room: r,
+                            edge,
+                            u: [u0, u0 + f.width],
+                            z,
+                            set: FIXTURE_SET,
+                            picture: f.kind as u32,
+                            fixture: Some(f.kind),
+                            texture,
+                        });
+                        room_posters[r][edge.index()].push(posters.len() - 1);
+                    }
+                }
             }
         }
 
         enum Job {
-            Wall(u32),
-            Floor(u32),
+            Wall(u32, WallStyle),
+            Floor(u32, FloorStyle),
             Ceiling(u32),
-            Poster(u32, u32),
+            Picture(Picture),
         }
-        let jobs: Vec<Job> = styles
+        let jobs: Vec<Job> = wall_keys
             .iter()
-            .map(|&s| Job::Wall(s))
-            .chain(styles.iter().map(|&s| Job::Floor(s)))
+            .map(|&(s, f)| Job::Wall(s, f))
+            .chain(floor_keys.iter().map(|&(s, f)| Job::Floor(s, f)))
             .chain(styles.iter().map(|&s| Job::Ceiling(s)))
-            .chain(pictures.iter().map(|&(s, j)| Job::Poster(s, j)))
+            .chain(pictures.iter().map(|&p| Job::Picture(p)))
             .collect();
         let textures: Vec<Texture> = jobs
             .par_iter()
             .map(|j| match *j {
-                Job::Wall(s) => wall_texture(plan.seed, s),
-                Job::Floor(s) => floor_texture(plan.seed, s),
+                Job::Wall(s, f) => wall_texture_of(plan.seed, s, f),
+                Job::Floor(s, f) => floor_texture_of(plan.seed, s, f),
                 Job::Ceiling(s) => ceiling_texture(plan.seed, s),
-                Job::Poster(s, p) => poster_picture(plan.seed, s, p),
+                Job::Picture(Picture::Poster(s, p)) => poster_picture(plan.seed, s, p),
+                Job::Picture(Picture::Fixture(k)) => fixture_picture(plan.seed, k),
             })
             .collect::<Result<_>>()?;
 
-        let ns = styles.len();
+        let (nw, nf) = (wall_keys.len(), floor_keys.len());
         let rooms = plan
             .rooms
             .iter()
@@ -555,7 +598,6 @@ impl World {
             .zip(room_posters)
             .enumerate()
             .map(|(ri, ((room, openings), posters))| {
-                let si = style_index(room.style);
                 let span = crate::texture::WALL_TEXELS.0 as f64 / params.texels_per_metre;
                 let wall_offset = [0u64, 1, 2, 3].map(|e| {
                     f64::from(crate::texture::unit_hash(hash3(
@@ -569,10 +611,10 @@ impl World {
                     max: room.max,
                     openings,
                     posters,
-                    wall: si,
+                    wall: index_of(&wall_keys, wall_key(room)),
                     wall_offset,
-                    floor: ns + si,
-                    ceiling: 2 * ns + si,
+                    floor: nw + index_of(&floor_keys, floor_key(room)),
+                    ceiling: nw + nf + index_of(&styles, room.style),
                     light: room.light as f32,
                 }
             })
@@ -610,6 +652,54 @@ impl World {
             t / (p.z[1] - p.z[0]).max(1e-9),
         )
     }
+}
+
+/// A picture hung on walls: picture `j` of poster set `s`, or the one picture of a fixture kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Picture {
+    Poster(u32, u32),
+    Fixture(FixtureKind),
+}
+
+/// The position of `key` in `keys` (0 when absent, which the callers rule out).
+fn index_of<T: PartialEq>(keys: &[T], key: T) -> usize {
+    keys.iter().position(|q| *q == key).unwrap_or(0)
+}
+
+/// Sorts and deduplicates texture keys.
+fn dedup_keys<T: Ord>(keys: &mut Vec<T>) {
+    keys.sort_unstable();
+    keys.dedup();
+}
+
+/// The stretches `(start, end)` of a wall of length `len` between its `openings` (sorted by `lo`).
+fn free_stretches(len: f64, openings: &[Opening]) -> Vec<(f64, f64)> {
+    let mut free = Vec::with_capacity(openings.len() + 1);
+    let mut start = 0.0;
+    for o in openings {
+        free.push((start, o.lo));
+        start = o.hi;
+    }
+    free.push((start, len));
+    free
+}
+
+/// Why a fixture cannot be placed, if it cannot.
+fn check_fixture(f: &crate::floorplan::Fixture) -> std::result::Result<(), String> {
+    let ok = |v: f64| v.is_finite() && v > 0.0;
+    if !(ok(f.width) && ok(f.spacing) && f.spacing >= f.width) {
+        return Err(format!(
+            "width {} and spacing {} must be positive with spacing ≥ width",
+            f.width, f.spacing
+        ));
+    }
+    if !(f.z[0].is_finite() && f.z[1].is_finite() && f.z[1] - f.z[0] > 0.05) {
+        return Err(format!(
+            "heights {:?} must be a range of at least 5 cm",
+            f.z
+        ));
+    }
+    Ok(())
 }
 
 fn lerp(a: f64, b: f64, t: f64) -> f64 {

@@ -6,7 +6,7 @@
 //! image → ratio-test matching (exact brute force) and the planar-motion verifier on bearings →
 //! inlier-ratio similarity (the navigation paper's measure) → appearance graph, greedy CDS, normalized cut, hierarchical planner. The ground truth: which
 //! landmarks every observation saw, the room of every pose and the true relative poses.
-//! The 10⁵-image version is `benches/src/bin/scale_landmarks.rs`.
+//! The 10⁵-image version is `crates/eval/src/bin/scale_landmarks.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test fixtures fail loudly
 
 use std::collections::HashSet;

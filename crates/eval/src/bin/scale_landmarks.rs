@@ -1,6 +1,6 @@
 //! Scale run of the whole mapping pipeline on landmark-level observations of the office
 //! (`FloorPlan::office()`), with ground-truth checks — the 10⁵-image version of
-//! `crates/sim/tests/scale.rs`.
+//! `crates/eval/tests/scale.rs`.
 //!
 //! Usage: `scale_landmarks` with environment variables `TOPOMAP_SCALE_N` (images, default
 //! 100 000), `TOPOMAP_SCALE_FEATURES` (features per view, default 150), `TOPOMAP_SCALE_K`

@@ -3,7 +3,7 @@
 //! drives room-to-room routes with both controllers and measures heading errors on rendered
 //! pairs.
 //!
-//! `cargo run --release -p topomap-sim --example building`
+//! `cargo run --release -p topomap-eval --example building`
 //!
 //! Environment: `TOPOMAP_PEOPLE=0,1,2,3,4` (people walking along; default 0),
 //! `TOPOMAP_CONTROLLER=subgoal|waypoint`, `TOPOMAP_HEADINGS=pairs[,people]` (heading study only),

@@ -1,0 +1,291 @@
+//! Rendered worlds: the built-in office and the generated buildings of
+//! [`topomap_sim::generate`], surveyed with a panoramic or a pinhole camera, rendered with
+//! ground truth (covisibility from the renderer), mapped with the default pipeline.
+
+use std::f64::consts::TAU;
+
+use rayon::prelude::*;
+use topomap_geometry::camera::{AnyCamera, Equirectangular, Pinhole, PinholeParams};
+use topomap_geometry::camera_spec::CameraSpec;
+use topomap_map::build::{Extracted, extract_gray};
+use topomap_map::evaluate::TruthPose;
+use topomap_map::progress::Progress;
+use topomap_map::{BuildConfig, Pipeline};
+use topomap_sim::covis::{DEFAULT_CELL, PatchSet};
+use topomap_sim::floorplan::FloorPlan;
+use topomap_sim::generate::{GenParams, Layout, generate};
+use topomap_sim::landmarks::tour_poses;
+use topomap_sim::pose::Pose2;
+use topomap_sim::render::{RenderParams, default_panorama};
+use topomap_sim::survey::survey_poses;
+use topomap_sim::world::{Scene, World, WorldParams};
+use topomap_traits::{CameraModel, Error, ErrorKind, Result};
+
+use crate::collection::{CollectionRun, CollectionTruth, run_collection};
+
+/// The camera a world is surveyed with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraKind {
+    /// Cylindrical panorama, 1024 × 256 (the demo's).
+    Cylindrical,
+    /// Equirectangular panorama, 1024 × 512.
+    Equirect,
+    /// Pinhole, 640 × 480, 77° horizontal field of view, looking along a driven tour.
+    Pinhole,
+}
+
+impl CameraKind {
+    /// The camera and its spec text.
+    pub fn camera(self) -> Result<(AnyCamera, String)> {
+        Ok(match self {
+            CameraKind::Cylindrical => {
+                let camera = default_panorama()?;
+                let cp = camera.params();
+                let spec = CameraSpec::Cylindrical {
+                    f: cp.focal_v,
+                    cy: Some(cp.cy),
+                    u0: -cp.azimuth_offset * f64::from(cp.width) / TAU,
+                };
+                (AnyCamera::Cylindrical(camera), spec.to_string())
+            }
+            CameraKind::Equirect => (
+                AnyCamera::Equirectangular(Equirectangular::new(1024, 512)?),
+                "equirect".to_string(),
+            ),
+            CameraKind::Pinhole => {
+                let p = PinholeParams {
+                    width: 640,
+                    height: 480,
+                    fx: 400.0,
+                    fy: 400.0,
+                    cx: 319.5,
+                    cy: 239.5,
+                    ..PinholeParams::default()
+                };
+                (
+                    AnyCamera::Pinhole(Pinhole::new(p)?),
+                    format!("pinhole:fx={},fy={},cx={},cy={}", p.fx, p.fy, p.cx, p.cy),
+                )
+            }
+        })
+    }
+
+    /// Short name for the table.
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraKind::Cylindrical => "cylindrical",
+            CameraKind::Equirect => "equirect",
+            CameraKind::Pinhole => "pinhole",
+        }
+    }
+}
+
+/// Which world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorldSource {
+    /// `FloorPlan::office()`, rendered as in the demo (one session, no noise, no people).
+    Office,
+    /// The generated building of this seed ([`generate`] with default parameters).
+    Generated(u64),
+}
+
+/// A world of the harness: the building and the camera it is surveyed with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WorldSpec {
+    /// The building.
+    pub source: WorldSource,
+    /// The camera.
+    pub camera: CameraKind,
+    /// Seed of the survey headings and of the map's random choices.
+    pub seed: u64,
+}
+
+/// The harness's worlds: the office, then `n` generated buildings (seeds 1000, 1001, …) with
+/// cameras in turn cylindrical, equirectangular, pinhole.
+pub fn world_specs(n: usize) -> Vec<WorldSpec> {
+    let cams = [
+        CameraKind::Cylindrical,
+        CameraKind::Equirect,
+        CameraKind::Pinhole,
+    ];
+    let mut out = vec![WorldSpec {
+        source: WorldSource::Office,
+        camera: CameraKind::Cylindrical,
+        seed: 0,
+    }];
+    for i in 0..n {
+        out.push(WorldSpec {
+            source: WorldSource::Generated(1000 + i as u64),
+            camera: cams[i % 3],
+            seed: i as u64,
+        });
+    }
+    out
+}
+
+impl WorldSpec {
+    /// The row name of the world (cheap: generates the plan only).
+    pub fn name(&self) -> String {
+        match self.source {
+            WorldSource::Office => "office (demo)".into(),
+            WorldSource::Generated(seed) => match generate(seed, &GenParams::default()) {
+                Ok(g) => {
+                    let layout = match g.layout {
+                        Layout::Corridor { sides } => format!("corridor/{sides}"),
+                        Layout::Hall { rows, columns } => format!("hall {rows}×{columns}"),
+                    };
+                    format!("world {seed} ({} rooms, {layout})", g.plan.rooms.len())
+                }
+                Err(_) => format!("world {seed}"),
+            },
+        }
+    }
+}
+
+/// A world's run: its map's row, and a few of its images (for the unrelated pairs).
+pub struct WorldRun {
+    /// Row and graph.
+    pub run: CollectionRun,
+    /// Every eighth image, with the camera spec of the world.
+    pub samples: Vec<Extracted>,
+}
+
+/// Renders, maps and measures `spec`'s world with `config` (whose camera is replaced by the
+/// world's; seed and everything else as given).
+///
+/// Errors: world generation, rendering, extraction (a rendered image without features) and the
+/// errors of [`run_collection`].
+pub fn run_world(spec: &WorldSpec, config: &BuildConfig) -> Result<WorldRun> {
+    let (plan, look_alike, sessions, name) = match spec.source {
+        WorldSource::Office => {
+            let plan = FloorPlan::office();
+            (
+                plan,
+                vec![(1u32, 6u32)],
+                [Scene::default(), Scene::default()],
+                "office (demo)".to_string(),
+            )
+        }
+        WorldSource::Generated(seed) => {
+            let g = generate(seed, &GenParams::default())?;
+            let alike = g
+                .look_alike
+                .iter()
+                .map(|&(a, b)| (a as u32, b as u32))
+                .collect();
+            (g.plan, alike, g.sessions, spec.name())
+        }
+    };
+    let world = World::new(&plan, &WorldParams::default())?;
+    let (camera, spec_text) = spec.camera.camera()?;
+    let area: f64 = plan.rooms.iter().map(|r| r.area()).sum();
+    let poses: Vec<(Pose2, usize)> = match spec.camera {
+        CameraKind::Pinhole => {
+            let n = ((area / 1.2) as usize).clamp(100, 240);
+            let tour = tour_poses(&plan, n, 0.4, 0.35, spec.seed)?;
+            tour.iter()
+                .map(|&p| (p, plan.room_at(p.position()).unwrap_or(0)))
+                .collect()
+        }
+        _ => {
+            let spacing = (area / 220.0).sqrt().max(1.0);
+            survey_poses(&plan, spacing, 0.4, Some(spec.seed))?
+                .into_iter()
+                .map(|p| (p.pose, p.room))
+                .collect()
+        }
+    };
+    // Session of each pose alternates; poses too close to that session's people are dropped.
+    let poses: Vec<(Pose2, usize, usize)> = poses
+        .into_iter()
+        .enumerate()
+        .map(|(i, (p, r))| (p, r, i % 2))
+        .filter(|(p, _, s)| {
+            sessions[*s]
+                .people
+                .iter()
+                .all(|q| (q.position[0] - p.x).hypot(q.position[1] - p.y) > q.radius + 0.35)
+        })
+        .collect();
+    let render = RenderParams {
+        ground_truth: true,
+        ..RenderParams::default()
+    };
+    let cam: &dyn CameraModel = camera.as_dyn();
+    let rendered: Vec<(String, topomap_traits::GrayImage, PatchSet)> = poses
+        .iter()
+        .enumerate()
+        .map(|(i, (p, _, s))| {
+            let view = world.render(p, cam, &sessions[*s], &render)?;
+            let patches = PatchSet::from_view(&view, DEFAULT_CELL, 2)?;
+            Ok((format!("v{i:04}.png"), view.image, patches))
+        })
+        .collect::<Result<_>>()?;
+    let mut patches = Vec::with_capacity(rendered.len());
+    let mut images = Vec::with_capacity(rendered.len());
+    for (name, image, p) in rendered {
+        images.push((name, image));
+        patches.push(p);
+    }
+    let config = BuildConfig {
+        camera: spec_text.clone(),
+        seed: spec.seed,
+        ..config.clone()
+    };
+    let pipeline = Pipeline::new(&config)?;
+    let (extracted, skipped) = extract_gray(images, &spec_text, &pipeline, &Progress::new(true));
+    if let Some(s) = skipped.first() {
+        return Err(Error::new(
+            ErrorKind::Degenerate,
+            format!(
+                "{name}: rendered image {} gave no features: {}",
+                s.name, s.reason
+            ),
+        ));
+    }
+    let samples: Vec<Extracted> = extracted.iter().step_by(8).cloned().collect();
+    // Covisibility of every pair, computed once (symmetric, row-major upper triangle).
+    let n = patches.len();
+    let shared: Vec<Vec<u32>> = (0..n)
+        .into_par_iter()
+        .map(|a| {
+            (a + 1..n)
+                .map(|b| patches[a].shared(&patches[b], 1) as u32)
+                .collect()
+        })
+        .collect();
+    let pose_list: Vec<Pose2> = poses.iter().map(|p| p.0).collect();
+    let truth = CollectionTruth {
+        poses: poses
+            .iter()
+            .map(|(p, r, _)| {
+                Some(TruthPose {
+                    x: p.x,
+                    y: p.y,
+                    theta: p.theta,
+                    room: plan.rooms.get(*r).map(|r| r.name.clone()),
+                })
+            })
+            .collect(),
+        rooms: poses.iter().map(|p| Some(p.1 as u32)).collect(),
+        look_alike,
+        covisible: Some(Box::new(move |a: usize, b: usize| {
+            let (a, b) = (a.min(b), a.max(b));
+            if a == b {
+                return usize::MAX;
+            }
+            shared
+                .get(a)
+                .and_then(|r| r.get(b - a - 1))
+                .map_or(0, |&s| s as usize)
+        })),
+        relative: Box::new(move |a: usize, b: usize| {
+            let (pa, pb) = (pose_list.get(a)?, pose_list.get(b)?);
+            Some((pa.relative_pose_to(pb)?, pa.distance(pb)))
+        }),
+    };
+    let mut run = run_collection(extracted, &config, &truth)?;
+    run.row.name = name;
+    run.row.camera = spec.camera.name().to_string();
+    Ok(WorldRun { run, samples })
+}
