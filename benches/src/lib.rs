@@ -619,6 +619,7 @@ mod tests {
             score: 0.0,
             iterations: 1,
             outcome: topomap_traits::Outcome::Verified,
+            log10_nfa: None,
         };
         let acc = evaluate(Task::FivePoint, &scene, &v);
         assert_eq!((acc.recall, acc.precision), (1.0, 1.0));

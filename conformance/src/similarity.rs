@@ -119,6 +119,7 @@ pub fn verification(inliers: Vec<bool>, residuals: Vec<f64>, outcome: Outcome) -
         score,
         iterations: 100,
         outcome,
+        log10_nfa: None,
     }
 }
 

@@ -1688,6 +1688,7 @@ mod tests {
                 score: count as f64,
                 iterations,
                 outcome,
+                log10_nfa: None,
             })
         }
     }
@@ -1861,6 +1862,7 @@ mod tests {
                 score: n as f64,
                 iterations: 1,
                 outcome: Outcome::Verified,
+                log10_nfa: None,
             })
         }
     }

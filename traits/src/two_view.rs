@@ -338,6 +338,10 @@ pub struct Verification {
     pub iterations: usize,
     /// How it ended.
     pub outcome: Outcome,
+    /// A-contrario significance of the model's inliers: `log10` of the number of false alarms, the
+    /// number of models this good expected from unrelated images (below 0: fewer than one). `None`
+    /// when the verifier does not compute it or found no model. See `topomap_robust::acontrario`.
+    pub log10_nfa: Option<f64>,
 }
 
 impl Verification {
@@ -355,6 +359,7 @@ impl Verification {
             score: 0.0,
             iterations,
             outcome: Outcome::Degenerate,
+            log10_nfa: None,
         }
     }
 }

@@ -94,6 +94,29 @@ pub fn run_collection(
         .collect();
     if let Some(covis) = &truth.covisible {
         row.false_links = Some(edges.iter().filter(|&&(a, b)| covis(a, b) == 0).count());
+        // The significance of false and true links, to choose the acceptance on.
+        let nfa_of = |a: usize, b: usize| {
+            graph
+                .record(a, b)
+                .and_then(|r| r.verification.as_ref())
+                .and_then(|v| v.log10_nfa.map(|x| (x, v.n_inliers())))
+        };
+        let mut bad: Vec<(f64, usize)> = Vec::new();
+        let mut good: Vec<(f64, usize)> = Vec::new();
+        for &(a, b) in &edges {
+            if let Some(x) = nfa_of(a, b) {
+                if covis(a, b) == 0 {
+                    bad.push(x)
+                } else {
+                    good.push(x)
+                }
+            }
+        }
+        eprintln!(
+            "significance (log10 NFA, inliers): false links {}; true links {}",
+            crate::unrelated::quantiles(&mut bad),
+            crate::unrelated::quantiles(&mut good)
+        );
     }
     let alike = |a: usize, b: usize| match (truth.rooms[a], truth.rooms[b]) {
         (Some(ra), Some(rb)) => truth

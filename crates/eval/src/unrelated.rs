@@ -45,21 +45,53 @@ pub fn unrelated_links(
     pairs.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
     pairs.truncate(max_pairs);
     let matching = config.match_params();
-    let linked: Vec<bool> = pairs
+    let linked: Vec<(bool, Option<(f64, usize)>)> = pairs
         .par_iter()
         .map(|&(a, b)| {
-            let (_, s) = pipeline.score_pair(
+            let (r, s) = pipeline.score_pair(
                 (a, &inputs[a]),
                 (b, &inputs[b]),
                 &matching,
                 None,
                 pair_seed(seed, a, b),
             )?;
-            Ok(s > 0.0)
+            let nfa = r
+                .verification
+                .as_ref()
+                .and_then(|v| v.log10_nfa.map(|x| (x, v.n_inliers())));
+            Ok((s > 0.0, nfa))
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<_>>>()?;
+    let mut sig: Vec<(f64, usize)> = linked.iter().filter(|l| l.0).filter_map(|l| l.1).collect();
+    eprintln!(
+        "significance (log10 NFA, inliers) of linked unrelated pairs: {}",
+        quantiles(&mut sig)
+    );
+    let linked: Vec<bool> = linked.iter().map(|l| l.0).collect();
     Ok(Count {
         hits: linked.iter().filter(|&&l| l).count(),
         total: pairs.len(),
     })
+}
+
+/// `"n; log10 NFA min/median/max; inliers median/max"` of `(log10 NFA, inliers)` pairs (sorted in
+/// place), for the harness's diagnostics.
+pub fn quantiles(v: &mut [(f64, usize)]) -> String {
+    if v.is_empty() {
+        return "none".into();
+    }
+    v.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let n = v.len();
+    let mut inl: Vec<usize> = v.iter().map(|x| x.1).collect();
+    inl.sort_unstable();
+    format!(
+        "{n}: log10 NFA min {:.1} / 5 % {:.1} / median {:.1} / 95 % {:.1} / max {:.1}; inliers median {} max {}",
+        v[0].0,
+        v[n / 20].0,
+        v[n / 2].0,
+        v[(n * 19 / 20).min(n - 1)].0,
+        v[n - 1].0,
+        inl[n / 2],
+        inl[n - 1]
+    )
 }

@@ -51,6 +51,7 @@
 
 use nalgebra::{Point2, Unit};
 use petgraph::graph::{NodeIndex, UnGraph};
+use petgraph::visit::EdgeRef;
 use rayon::prelude::*;
 use topomap_traits::{
     CameraModel, Correspondences, Descriptor, Error, ErrorKind, FeatureSet, HasErrorKind,
@@ -408,6 +409,74 @@ pub fn candidate_pairs<D: Descriptor>(
     pairs.sort_unstable();
     pairs.dedup();
     Ok(pairs)
+}
+
+/// Pairs that close a triangle of the graph: for every image `i`, up to `per_image` images `j`
+/// two links away (`i – m – j`) whose pair is not in `evaluated` (sorted `(a, b)`, `a < b`),
+/// ranked by the number of common neighbours `m`, then by the larger of
+/// `min(S(i, m), S(m, j))` over them, then by index. Sorted `(a, b)`, `a < b`, deduplicated.
+///
+/// A shortlist misses pairs that see one place from far apart viewpoints (the words they share are
+/// few against those of look-alike images); their common neighbours, verified, point at them.
+/// Verifying those pairs is the image-collections paper's densification step (its match graph
+/// grows by the neighbours of verified neighbours).
+pub fn transitive_pairs(
+    graph: &UnGraph<u32, f64>,
+    evaluated: &[(u32, u32)],
+    per_image: usize,
+) -> Vec<(u32, u32)> {
+    use std::collections::BTreeMap;
+    if per_image == 0 {
+        return Vec::new();
+    }
+    let n = graph.node_count();
+    let mut out: Vec<(u32, u32)> = (0..n)
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let ni = NodeIndex::new(i);
+            // j → (common neighbours, best min-similarity along i – m – j)
+            let mut two_hop: BTreeMap<usize, (usize, f64)> = BTreeMap::new();
+            for e in graph.edges(ni) {
+                let m = if e.source() == ni {
+                    e.target()
+                } else {
+                    e.source()
+                };
+                let s_im = *e.weight();
+                for f in graph.edges(m) {
+                    let j = if f.source() == m {
+                        f.target()
+                    } else {
+                        f.source()
+                    };
+                    if j == ni || j == m {
+                        continue;
+                    }
+                    let key = (i.min(j.index()) as u32, i.max(j.index()) as u32);
+                    if evaluated.binary_search(&key).is_ok() {
+                        continue;
+                    }
+                    let entry = two_hop.entry(j.index()).or_insert((0, 0.0));
+                    entry.0 += 1;
+                    entry.1 = entry.1.max(s_im.min(*f.weight()));
+                }
+            }
+            let mut ranked: Vec<(usize, (usize, f64))> = two_hop.into_iter().collect();
+            ranked.sort_by(|x, y| {
+                y.1.0
+                    .cmp(&x.1.0)
+                    .then(y.1.1.total_cmp(&x.1.1))
+                    .then(x.0.cmp(&y.0))
+            });
+            ranked
+                .into_iter()
+                .take(per_image)
+                .map(move |(j, _)| (i.min(j) as u32, i.max(j) as u32))
+        })
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
 }
 
 /// Checks that every keypoint is finite and, for a bearing verifier, that every image has a camera.

@@ -9,6 +9,14 @@
 //! | `"inlier-ratio"` | `r = inliers / min(features_a, features_b)` when `r > 0.05` | navigation |
 //! | `"inlier-count"` | number of inliers when at least `min_inliers` | image collections |
 //! | `"appearance"` | number of ratio-test matches when at least `min_matches` | hierarchical map, step 1 |
+//! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < max_log10_nfa`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
+//!
+//! **The default** (`"a-contrario"`, [`Significant`]) keeps the navigation paper's weight `r` (so
+//! `1/S` routes as there) but accepts a link by the a-contrario test of
+//! [`topomap_robust::acontrario`] instead of `r > 0.05`: 77 inliers among 2080 features of two real
+//! panoramas (`r = 0.037`) are certain, 12 among 15 of two small crops may be chance. The fixed ratio
+//! changes meaning with the number of features, the image size and the camera; the number of false
+//! alarms does not.
 //!
 //! **Outcomes.** The geometric measures (`binary`, `inlier-ratio`, `inlier-count`) count inliers
 //! only when the verification ended [`Outcome::Verified`], [`Outcome::Planar`] or
@@ -30,7 +38,13 @@ use topomap_robust::sigma::is_edge_under_global_cut;
 use topomap_traits::{Error, Outcome, PairEvidence, Result, Similarity, Verification};
 
 /// Registry names of the measures, in the order of [`similarity_by_name`].
-pub const SIMILARITY_NAMES: [&str; 4] = ["binary", "inlier-ratio", "inlier-count", "appearance"];
+pub const SIMILARITY_NAMES: [&str; 5] = [
+    "binary",
+    "inlier-ratio",
+    "inlier-count",
+    "appearance",
+    "a-contrario",
+];
 
 /// The measure called `name` (see [`SIMILARITY_NAMES`]) with its default parameters.
 ///
@@ -41,6 +55,7 @@ pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
         "inlier-ratio" => Ok(Box::new(InlierRatio::default())),
         "inlier-count" => Ok(Box::new(InlierCount::default())),
         "appearance" => Ok(Box::new(Appearance::default())),
+        "a-contrario" => Ok(Box::new(Significant::default())),
         _ => Err(crate::registry::not_found(
             "similarity",
             name,
@@ -200,6 +215,54 @@ impl Similarity for InlierCount {
     }
 }
 
+/// The default measure: the navigation paper's inlier ratio `r = inliers / min(features_a,
+/// features_b)` on links whose model is significant a contrario (see the module docs):
+/// `S = r` when the verification is usable, has at least [`MIN_INLIERS`](topomap_robust::verifier::MIN_INLIERS)
+/// inliers (the papers' "more than 8") and `log10 NFA < max_log10_nfa`, else 0. A verification
+/// without a significance ([`Verification::log10_nfa`] `None`, a verifier that does not compute one)
+/// gives 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Significant {
+    /// Largest `log10` of the number of false alarms of a link. Default 0: fewer than one model as
+    /// good expected from unrelated images (ORSA's ε = 1). Must not be NaN.
+    pub max_log10_nfa: f64,
+}
+
+impl Default for Significant {
+    /// `max_log10_nfa = 0` (ε = 1).
+    fn default() -> Self {
+        Significant { max_log10_nfa: 0.0 }
+    }
+}
+
+impl Similarity for Significant {
+    fn name(&self) -> &str {
+        "a-contrario"
+    }
+    /// Errors: a NaN `max_log10_nfa` ([`ErrorKind::InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)).
+    fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
+        if self.max_log10_nfa.is_nan() {
+            return Err(Error::invalid("a-contrario max_log10_nfa must not be NaN"));
+        }
+        let Some(v) = usable(e) else { return Ok(0.0) };
+        let denom = e.features_a.min(e.features_b);
+        let k = v.n_inliers();
+        let significant = v.log10_nfa.is_some_and(|x| x < self.max_log10_nfa);
+        if denom == 0 || k < topomap_robust::verifier::MIN_INLIERS || !significant {
+            return Ok(0.0);
+        }
+        Ok(k as f64 / denom as f64)
+    }
+    /// At least [`MIN_INLIERS`](topomap_robust::verifier::MIN_INLIERS) tentative matches.
+    fn may_link(&self, e: &PairEvidence<'_>) -> bool {
+        e.tentative >= topomap_robust::verifier::MIN_INLIERS
+    }
+    /// [`MIN_INLIERS`](topomap_robust::verifier::MIN_INLIERS).
+    fn min_inliers(&self, _: &PairEvidence<'_>) -> usize {
+        topomap_robust::verifier::MIN_INLIERS
+    }
+}
+
 /// Appearance-only similarity (hierarchical-map paper, step 1): `S = tentative` ratio-test matches
 /// when `tentative ≥ min_matches`, else 0; the verification is ignored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -261,6 +324,8 @@ mod tests {
             score: k as f64,
             iterations: 10,
             outcome,
+            // What a verifier reports for 60 inliers at 0.5 px among 100 (significant).
+            log10_nfa: Some(-10.0),
         }
     }
 
@@ -362,6 +427,47 @@ mod tests {
         assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
         let v = verification(100, 11, 0.5, Outcome::Verified);
         assert!(m.similarity(&evidence(Some(&v), None)).unwrap() > 0.05);
+    }
+
+    #[test]
+    fn a_contrario_needs_significance_and_nine_inliers() {
+        let m = Significant::default();
+        let mut v = verification(100, 30, 0.5, Outcome::Verified);
+        v.log10_nfa = None;
+        // No significance computed: no edge.
+        assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+        v.log10_nfa = Some(-3.0);
+        // r = 30 / 200, below the navigation paper's 0.05 would not matter.
+        assert_eq!(
+            m.similarity(&evidence(Some(&v), None)).unwrap(),
+            30.0 / 200.0
+        );
+        v.log10_nfa = Some(0.5);
+        assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+        // A small ratio that the fixed 0.05 rejects is a link when significant.
+        let mut w = verification(100, 9, 0.5, Outcome::Planar);
+        w.log10_nfa = Some(-1.0);
+        assert_eq!(
+            m.similarity(&evidence(Some(&w), None)).unwrap(),
+            9.0 / 200.0
+        );
+        assert_eq!(
+            InlierRatio::default()
+                .similarity(&evidence(Some(&w), None))
+                .unwrap(),
+            0.0
+        );
+        // Eight inliers are never a link; neither are degenerate outcomes.
+        let mut few = verification(100, 8, 0.5, Outcome::Verified);
+        few.log10_nfa = Some(-10.0);
+        assert_eq!(m.similarity(&evidence(Some(&few), None)).unwrap(), 0.0);
+        let mut deg = verification(100, 30, 0.5, Outcome::Degenerate);
+        deg.log10_nfa = Some(-10.0);
+        assert_eq!(m.similarity(&evidence(Some(&deg), None)).unwrap(), 0.0);
+        let nan = Significant {
+            max_log10_nfa: f64::NAN,
+        };
+        assert!(nan.similarity(&evidence(Some(&v), None)).is_err());
     }
 
     #[test]

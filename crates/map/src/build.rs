@@ -19,8 +19,8 @@ use serde::Serialize;
 use topomap_features::image_io::{ImageLimits, load_gray_with};
 use topomap_geometry::camera_spec::CameraSpec;
 use topomap_graph::build::{
-    AppearanceGraph, CandidatePairs, ImageInput, candidate_pairs, evaluate_pair, pair_seed,
-    score_pairs,
+    AppearanceGraph, CandidatePairs, ImageInput, PairRecord, candidate_pairs, evaluate_pair,
+    pair_seed, score_pairs, transitive_pairs,
 };
 use topomap_traits::{Error, ErrorKind, FeatureExtractor, FeatureSet, GrayImage, Result};
 
@@ -351,33 +351,48 @@ pub fn build_batch(
         )?
     };
 
-    let bar = progress.bar(pairs.len() as u64, "verifying");
     let matching = config.match_params();
     let similarity = &*pipeline.similarity;
-    let evaluated: Vec<Result<_>> = pairs
-        .par_iter()
-        .map(|&(a, b)| {
-            let (a, b) = (a as usize, b as usize);
-            let (Some(ia), Some(ib)) = (inputs.get(a), inputs.get(b)) else {
-                return Err(Error::invalid(format!(
-                    "pair ({a}, {b}) outside the collection"
-                )));
-            };
-            let r = evaluate_pair(
-                (a, ia),
-                (b, ib),
-                &*pipeline.matcher,
-                &*pipeline.verifier,
-                &matching,
-                Some(similarity),
-                pair_seed(config.seed, a, b),
-            );
-            bar.inc(1);
-            r
-        })
-        .collect();
-    bar.finish_and_clear();
-    let evaluated = evaluated.into_iter().collect::<Result<Vec<_>>>()?;
+    let evaluate_all = |pairs: &[(u32, u32)], what: &str| -> Result<Vec<PairRecord>> {
+        let bar = progress.bar(pairs.len() as u64, what);
+        let evaluated: Vec<Result<_>> = pairs
+            .par_iter()
+            .map(|&(a, b)| {
+                let (a, b) = (a as usize, b as usize);
+                let (Some(ia), Some(ib)) = (inputs.get(a), inputs.get(b)) else {
+                    return Err(Error::invalid(format!(
+                        "pair ({a}, {b}) outside the collection"
+                    )));
+                };
+                let r = evaluate_pair(
+                    (a, ia),
+                    (b, ib),
+                    &*pipeline.matcher,
+                    &*pipeline.verifier,
+                    &matching,
+                    Some(similarity),
+                    pair_seed(config.seed, a, b),
+                );
+                bar.inc(1);
+                r
+            })
+            .collect();
+        bar.finish_and_clear();
+        evaluated.into_iter().collect()
+    };
+    let mut evaluated = evaluate_all(&pairs, "verifying")?;
+    let mut pairs_verified = pairs.len();
+    if config.transitive > 0 && config.candidates > 0 {
+        let first = score_pairs(
+            images.len(),
+            evaluated.clone(),
+            similarity,
+            config.sigma_global,
+        )?;
+        let extra = transitive_pairs(&first.similarity_graph(), &pairs, config.transitive);
+        evaluated.extend(evaluate_all(&extra, "verifying neighbours of neighbours")?);
+        pairs_verified += extra.len();
+    }
     let graph = score_pairs(images.len(), evaluated, similarity, config.sigma_global)?;
 
     let edges = edge_records(&graph);
@@ -402,7 +417,7 @@ pub fn build_batch(
     let summary = BuildSummary {
         images: store.image_count()?,
         edges: edges.len(),
-        pairs_verified: pairs.len(),
+        pairs_verified,
         skipped: Vec::new(),
         seconds: t.elapsed().as_secs_f64(),
     };

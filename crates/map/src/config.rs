@@ -19,6 +19,9 @@ pub const INDEX_NAMES: [&str; 3] = ["vocabtree", "kdtree", "exhaustive"];
 /// Meta key under which a store keeps the JSON of its [`BuildConfig`].
 pub const CONFIG_KEY: &str = "build_config";
 
+/// The verifier name that picks the verifier by the camera ([`BuildConfig::verifier_name`]).
+pub const AUTO_VERIFIER: &str = "auto";
+
 /// Everything that decides how a map is built, by registry name (stored in the map, so that
 /// localization and online additions use the same components).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,7 +29,8 @@ pub const CONFIG_KEY: &str = "build_config";
 pub struct BuildConfig {
     /// Default camera spec for the images (see [`CameraSpec`]).
     pub camera: String,
-    /// Verifier registry name ([`topomap_robust::VERIFIER_NAMES`]).
+    /// Verifier registry name ([`topomap_robust::VERIFIER_NAMES`]) or [`AUTO_VERIFIER`] (chosen by
+    /// the camera, [`BuildConfig::verifier_name`]).
     pub verifier: String,
     /// Matcher registry name ([`MATCHER_NAMES`]).
     pub matcher: String,
@@ -36,6 +40,12 @@ pub struct BuildConfig {
     pub similarity: String,
     /// Shortlist length per image (0: all pairs in batch builds).
     pub candidates: usize,
+    /// Batch builds with a shortlist: after the shortlist's pairs, verify up to this many pairs per
+    /// image that close a triangle of the graph found so far (neighbours of verified neighbours,
+    /// [`topomap_graph::build::transitive_pairs`]); 0: off. Maps stored without the field read 0
+    /// (what they were built with).
+    #[serde(default)]
+    pub transitive: usize,
     /// Lowe's ratio of the descriptor matching.
     pub ratio: f32,
     /// Seed of every random choice (vocabulary, verification).
@@ -58,16 +68,19 @@ pub struct BuildConfig {
 }
 
 impl Default for BuildConfig {
-    /// Panoramas (`cylindrical:f=163`), planar 4-point verifier, brute-force matching, vocabulary
-    /// tree shortlist of 12, inlier-ratio similarity (the navigation paper's), ratio 0.8, seed 0.
+    /// Panoramas (`cylindrical:f=163`), the verifier chosen by the camera (`"auto"`), brute-force
+    /// matching, vocabulary tree shortlist of 12 plus 6 transitive pairs per image, the
+    /// a-contrario similarity (the navigation paper's inlier ratio on significant links), ratio
+    /// 0.8, seed 0.
     fn default() -> Self {
         BuildConfig {
             camera: "cylindrical:f=163".into(),
-            verifier: "planar".into(),
+            verifier: AUTO_VERIFIER.into(),
             matcher: "brute".into(),
             index: "vocabtree".into(),
-            similarity: "inlier-ratio".into(),
+            similarity: "a-contrario".into(),
             candidates: 12,
+            transitive: 6,
             ratio: topomap_traits::DEFAULT_RATIO,
             seed: 0,
             online: false,
@@ -103,6 +116,25 @@ impl BuildConfig {
             }
         }
         Pipeline::new(self)
+    }
+
+    /// The verifier's registry name: [`BuildConfig::verifier`], with [`AUTO_VERIFIER`] resolved by
+    /// the camera: `"five-point"` for a pinhole camera (hand-held or driven cameras move in 3-D),
+    /// `"planar"` for the panoramas (an upright robot's camera on the floor plane: the navigation
+    /// paper's 4-point model, which also keeps the camera-fixed parts of a tripod panorama from
+    /// passing as a general motion). Chosen on the fidelity table (benches/README.md): five-point
+    /// gives no pose failures on the real hand-held pairs where planar fails 26 of 28 (TUM) and 35
+    /// of 35 (Strecha castle), planar keeps the real 360° tour's poses where five-point fails.
+    ///
+    /// Errors: a bad camera spec.
+    pub fn verifier_name(&self) -> Result<&str> {
+        if self.verifier != AUTO_VERIFIER {
+            return Ok(&self.verifier);
+        }
+        Ok(match self.camera_spec()? {
+            CameraSpec::Pinhole { .. } => "five-point",
+            _ => "planar",
+        })
     }
 
     /// The parsed default camera spec.
@@ -180,8 +212,13 @@ impl Pipeline {
                 )));
             }
         };
-        let verifier: Arc<dyn Verifier> = topomap_robust::verifier_by_name(&config.verifier)
-            .map_err(|e| invalid(format!("{e}; known: {:?}", topomap_robust::VERIFIER_NAMES)))?
+        let verifier: Arc<dyn Verifier> = topomap_robust::verifier_by_name(config.verifier_name()?)
+            .map_err(|e| {
+                invalid(format!(
+                    "{e}; known: {AUTO_VERIFIER:?}, {:?}",
+                    topomap_robust::VERIFIER_NAMES
+                ))
+            })?
             .into();
         let similarity: Arc<dyn Similarity> = similarity_by_name(&config.similarity)
             .map_err(|e| invalid(e.message().to_string()))?

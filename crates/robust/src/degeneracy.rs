@@ -125,6 +125,20 @@ pub fn explains_fraction<S: MinimalSolver>(
     fraction: f64,
     seed: u64,
 ) -> bool {
+    model_explaining_fraction(solver, data, indices, threshold, fraction, seed).is_some()
+}
+
+/// [`explains_fraction`]'s model: the first model of `solver` that explains at least
+/// `fraction · |indices|` of `indices` within `threshold`, refitted on the indices it explains
+/// ([`MinimalSolver::refit`], when the solver has one), or `None`.
+pub fn model_explaining_fraction<S: MinimalSolver>(
+    solver: &S,
+    data: &Correspondences,
+    indices: &[usize],
+    threshold: f64,
+    fraction: f64,
+    seed: u64,
+) -> Option<S::Model> {
     // A fraction is estimated as well from an evenly spaced subset of a few hundred.
     let subset: Vec<usize>;
     let indices = if indices.len() > DEGENERACY_MAX_POINTS {
@@ -139,7 +153,7 @@ pub fn explains_fraction<S: MinimalSolver>(
     let n = indices.len();
     let k = S::SAMPLE_SIZE;
     if n < k || n == 0 || !data.has(solver.space()) {
-        return false;
+        return None;
     }
     let target = (fraction * n as f64).ceil() as usize;
     let max_misses = n - target.min(n);
@@ -168,11 +182,19 @@ pub fn explains_fraction<S: MinimalSolver>(
                 }
             }
             if ok {
-                return true;
+                // A minimal sample's model carries its points' noise: refit on what it explains.
+                let inside: Vec<usize> = indices
+                    .iter()
+                    .copied()
+                    .filter(|&i| solver.residual(m, data, i) < t2)
+                    .collect();
+                let mut refit = Vec::with_capacity(1);
+                solver.refit(data, &inside, None, m, &mut refit);
+                return Some(refit.into_iter().next().unwrap_or_else(|| m.clone()));
             }
         }
     }
-    false
+    None
 }
 
 /// Whether one rotation explains at least `fraction` of `indices` within `threshold_rad`.

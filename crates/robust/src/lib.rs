@@ -41,6 +41,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod acontrario;
 pub mod degeneracy;
 mod error;
 pub mod mestimator;

@@ -134,6 +134,7 @@ mod tests {
             score: 0.0,
             iterations: 1,
             outcome: topomap_traits::Outcome::Verified,
+            log10_nfa: None,
         };
         assert_eq!(survivors(&v, 1.0, 2.5), 2);
         assert!(!is_edge_under_global_cut(&v, 1.0));

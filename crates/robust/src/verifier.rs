@@ -13,7 +13,8 @@ use topomap_traits::{
 
 use crate::{
     RobustError,
-    degeneracy::{RotationOnly, is_planar, is_pure_rotation, on_one_line},
+    acontrario::{Background, log10_nfa},
+    degeneracy::{RotationOnly, model_explaining_fraction, on_one_line},
     mestimator::{HuberParams, irls_huber},
     ransac::{RansacParams, adaptive_iterations, check_data, ransac, score_all},
 };
@@ -226,6 +227,15 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             Space::Pixels => 1.0,
             Space::Bearings => 1.0 / data.angular_resolution().unwrap_or(1.0),
         };
+        let log10_nfa = significance(
+            data,
+            solver.space(),
+            two_view.kind,
+            &r2,
+            &inliers,
+            S::SAMPLE_SIZE,
+            S::MAX_MODELS,
+        );
         let residuals = r2.iter().map(|x| x.sqrt() * to_px).collect();
         let calibrated = matches!(
             two_view.kind,
@@ -240,15 +250,66 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             let threshold_px = DEGENERACY_THRESHOLD_FACTOR * self.params.ransac.threshold_px;
             let rot_threshold = data.angular_resolution().map(|r| r * threshold_px);
             let salted = seed ^ DEGENERACY_SEED_SALT;
+            // The epipolar model's squared residuals on its inliers in pixels (Sampson: the 4-D
+            // distance) and the noise.
+            let e_px: Vec<f64> = indices.iter().map(|&i| r2[i] * to_px * to_px).collect();
+            let sigma_sq = noise_sq(&e_px, self.params.ransac.threshold_px);
+            // A simpler model (rotation, homography; manifold dimension 2 against the epipolar
+            // model's 3) names the degeneracy when it explains the degeneracy fraction of the
+            // inliers and, on the inliers it explains, shows no parallax beyond the noise. Its
+            // squared 4-D distance exceeds the epipolar model's by one component, which is noise
+            // (σ² χ²₁ per point) when the scene is degenerate and parallax when it is not: the
+            // scene is degenerate unless `Σ (e²_simple − e²_epipolar) / σ²` over its `m` inliers
+            // exceeds `2m + z √(2m)`: twice what noise gives, plus the test's margin at
+            // p = 0.001 (see `PARALLAX_NOISE_FACTOR`). The inliers it does not explain are
+            // left out: they are the epipolar model's chance inliers on a degenerate scene. A
+            // transfer error in B carries the noise of both images, so the 4-D distance is
+            // `transfer / √2`.
+            let no_parallax = |e_simple: &[f64], t_px: f64| {
+                let t_sq = t_px * t_px;
+                let (mut m, mut excess) = (0usize, 0.0);
+                for (&x, &y) in e_simple.iter().zip(&e_px) {
+                    if 2.0 * x < t_sq {
+                        m += 1;
+                        excess += (x - y) / sigma_sq;
+                    }
+                }
+                let m = m as f64;
+                excess <= PARALLAX_NOISE_FACTOR * m + PARALLAX_Z * (2.0 * m).sqrt()
+            };
+            let rotation_wins = || {
+                let t = rot_threshold?;
+                let (a, b) = data.bearings()?;
+                let r = model_explaining_fraction(&RotationOnly, data, &indices, t, frac, salted)?;
+                let e: Vec<f64> = indices
+                    .iter()
+                    .map(|&i| 0.5 * (r * a[i] - b[i]).norm_squared() * to_px * to_px)
+                    .collect();
+                Some(no_parallax(&e, threshold_px))
+            };
+            let planar_wins = || {
+                if !pixel_homography_applies(data, solver.space()) {
+                    return None;
+                }
+                let h = model_explaining_fraction(
+                    &Homography4,
+                    data,
+                    &indices,
+                    threshold_px,
+                    frac,
+                    salted,
+                )?;
+                let e: Vec<f64> = indices
+                    .iter()
+                    .map(|&i| 0.5 * Homography4.residual(&h, data, i))
+                    .collect();
+                Some(no_parallax(&e, threshold_px))
+            };
             if on_one_line(data, &indices, threshold_px) {
                 Outcome::Degenerate
-            } else if rot_threshold
-                .is_some_and(|t| is_pure_rotation(data, &indices, t, frac, salted))
-            {
+            } else if rotation_wins() == Some(true) {
                 Outcome::PureRotation
-            } else if pixel_homography_applies(data, solver.space())
-                && is_planar(data, &indices, threshold_px, frac, salted)
-            {
+            } else if planar_wins() == Some(true) {
                 Outcome::Planar
             } else {
                 Outcome::Verified
@@ -263,6 +324,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             score,
             iterations: out.iterations,
             outcome,
+            log10_nfa,
         })
     }
 }
@@ -300,6 +362,15 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             return Ok(Verification::degenerate(n, iterations));
         }
         let to_px = 1.0 / data.angular_resolution().unwrap_or(1.0);
+        let log10_nfa = significance(
+            data,
+            Space::Bearings,
+            ModelKind::Rotation,
+            &rot.residuals_sq,
+            &rot.inliers,
+            RotationOnly::SAMPLE_SIZE,
+            RotationOnly::MAX_MODELS,
+        );
         Ok(Verification {
             model: Some(TwoViewModel {
                 kind: ModelKind::Rotation,
@@ -311,6 +382,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             score: count as f64,
             iterations: iterations + rot.iterations,
             outcome: Outcome::PureRotation,
+            log10_nfa,
         })
     }
 }
@@ -341,6 +413,66 @@ impl<S: MinimalSolver + std::fmt::Debug> Verifier for RansacVerifier<S> {
         self.run_at_least(data, seed, min_inliers)
             .map_err(Into::into)
     }
+}
+
+/// Noise variance per image coordinate (pixels²) from the squared Sampson residuals `e_px` of an
+/// epipolar model's inliers: their median over that of χ²₁ (0.455), at least `(threshold / 3)²`,
+/// the noise the threshold is set for (3σ). An epipolar model fitted to a degenerate scene is
+/// under-determined and fits part of the noise, so its residuals alone underestimate σ; real
+/// images noisier than the threshold assumes raise it.
+fn noise_sq(e_px: &[f64], threshold_px: f64) -> f64 {
+    let floor = (threshold_px / 3.0).powi(2);
+    if e_px.is_empty() {
+        return floor;
+    }
+    let mut v: Vec<f64> = e_px.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return floor;
+    }
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    (*m / CHI2_1_MEDIAN).max(floor)
+}
+
+/// Multiple of the noise's expected excess (`σ²` per point) that the parallax test allows. The
+/// simpler models are fitted by least squares on algebraic errors (DLT homography, Kabsch
+/// rotation), not by maximum likelihood, and an epipolar model fitted to a degenerate scene fits
+/// part of its noise: on the conformance suite's planted degenerate scenes the excess runs to
+/// 1.45 σ² per point. Parallax of one noise σ in each coordinate adds 1 per point; a forward motion
+/// with parallax of 1–3 px at σ = 0.5 px adds 8–18.
+const PARALLAX_NOISE_FACTOR: f64 = 2.0;
+
+/// One-sided normal quantile of the parallax test (p = 0.001).
+const PARALLAX_Z: f64 = 3.09;
+
+/// Median of the χ² distribution with one degree of freedom.
+const CHI2_1_MEDIAN: f64 = 0.4549;
+
+/// `log10 NFA` of a model with squared residuals `r2` (solver units) and inlier mask `inliers`
+/// ([`acontrario::log10_nfa`]); `None` when the data has no region for the background.
+fn significance(
+    data: &Correspondences,
+    space: Space,
+    kind: ModelKind,
+    r2: &[f64],
+    inliers: &[bool],
+    sample_size: usize,
+    models_per_sample: usize,
+) -> Option<f64> {
+    let background = Background::from_data(data, space, kind)?;
+    let r: Vec<f64> = r2
+        .iter()
+        .zip(inliers)
+        .filter(|(_, in_)| **in_)
+        .map(|(x, _)| x.sqrt())
+        .collect();
+    Some(log10_nfa(
+        &r,
+        data.len(),
+        sample_size,
+        models_per_sample,
+        &background,
+    ))
 }
 
 fn build<S: MinimalSolver>(name: &str, solver: S, params: VerifierParams) -> RansacVerifier<S> {
@@ -464,6 +596,91 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A car's forward motion: pinhole 1226 × 370, f = 700 px, 0.2–1 m forward between frames,
+    /// (the degeneracy test alone named 0.2 and 0.3 m pure rotations here),
+    /// points ahead, four fifths of them 30–240 m away and a fifth 6–30 m, 0.5 px noise, 30 % outliers. Far points
+    /// barely move, so a rotation or a homography explains most of the inliers within twice the
+    /// threshold; the near ones show the parallax, and the pose is determined.
+    #[test]
+    fn a_forward_motion_with_small_baseline_is_verified_not_degenerate() {
+        use nalgebra::{Point2, Rotation3, Vector3};
+        use rand::{Rng, SeedableRng};
+        use topomap_geometry::camera::{Pinhole, PinholeParams};
+        let (f, cx, cy) = (700.0, 613.0, 185.0);
+        let camera = Pinhole::new(PinholeParams {
+            width: 1226,
+            height: 370,
+            fx: f,
+            fy: f,
+            cx,
+            cy,
+            ..Default::default()
+        })
+        .unwrap();
+        let project = |x: &Vector3<f64>| Point2::new(f * x.x / x.z + cx, f * x.y / x.z + cy);
+        let v = five_point();
+        let mut wrong = Vec::new();
+        for (trial, baseline) in [0.2, 0.3, 0.5, 1.0].into_iter().enumerate() {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(40 + trial as u64);
+            // 0.5 px Gaussian noise (Box–Muller).
+            let gauss = move |rng: &mut rand_chacha::ChaCha8Rng| {
+                let (u, w): (f64, f64) = (rng.random_range(1e-12..1.0), rng.random_range(0.0..1.0));
+                0.5 * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * w).cos()
+            };
+            let r = Rotation3::from_euler_angles(0.0, 0.003, 0.0);
+            let t = Vector3::new(0.0, 0.0, -baseline); // x_b = R x_a + t: moving forward
+            let (mut pa, mut pb) = (Vec::new(), Vec::new());
+            while pa.len() < 400 {
+                // Mostly far points (buildings, trees ahead), a fifth near ones (parked cars, kerb).
+                let z: f64 = if rng.random_bool(0.2) {
+                    6.0 * (5.0f64).powf(rng.random_range(0.0..1.0))
+                } else {
+                    30.0 * (8.0f64).powf(rng.random_range(0.0..1.0))
+                };
+                let x = Vector3::new(
+                    rng.random_range(-0.85..0.85) * z,
+                    rng.random_range(-0.25..0.25) * z,
+                    z,
+                );
+                let xb = r * x + t;
+                if xb.z < 1.0 {
+                    continue;
+                }
+                let (a, b) = (project(&x), project(&xb));
+                if b.x < 0.0 || b.x > 1226.0 || b.y < 0.0 || b.y > 370.0 {
+                    continue;
+                }
+                let jitter = |p: Point2<f64>, rng: &mut rand_chacha::ChaCha8Rng| {
+                    Point2::new(p.x + gauss(rng), p.y + gauss(rng))
+                };
+                pa.push(jitter(a, &mut rng));
+                if pa.len() % 10 < 3 {
+                    pb.push(Point2::new(
+                        rng.random_range(0.0..1226.0),
+                        rng.random_range(0.0..370.0),
+                    ));
+                } else {
+                    pb.push(jitter(b, &mut rng));
+                }
+            }
+            let data = Correspondences::from_cameras(&camera, &camera, pa, pb).unwrap();
+            let out = v.verify(&data, 5).unwrap();
+            let dir = out.model.as_ref().and_then(|m| m.pose).map(|p| {
+                p.translation
+                    .angle(&Vector3::new(0.0, 0.0, -1.0))
+                    .to_degrees()
+            });
+            // From 0.3 m on the near points' parallax is beyond the noise: Verified, and the
+            // direction right. At 0.2 m it is not (the essential matrix's direction is off by
+            // tens of degrees): a degeneracy may be named, but never a wrong verified pose.
+            let verified = out.outcome == Outcome::Verified;
+            if (verified && dir.is_none_or(|d| d > 5.0)) || (!verified && baseline >= 0.3) {
+                wrong.push((baseline, out.outcome, dir));
+            }
+        }
+        assert!(wrong.is_empty(), "forward motions misnamed: {wrong:?}");
     }
 
     #[test]

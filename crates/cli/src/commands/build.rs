@@ -38,8 +38,10 @@ pub struct BuildArgs {
     /// continues an online map.
     #[arg(long)]
     pub map: PathBuf,
-    /// Geometric verifier [default: planar].
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_robust::VERIFIER_NAMES))]
+    /// Geometric verifier; `auto` picks five-point for a pinhole camera and planar for panoramas
+    /// [default: auto].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
+        std::iter::once(topomap_map::config::AUTO_VERIFIER).chain(topomap_robust::VERIFIER_NAMES)))]
     pub verifier: Option<String>,
     /// Descriptor matcher [default: brute].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::MATCHER_NAMES))]
@@ -47,12 +49,17 @@ pub struct BuildArgs {
     /// Image index for the shortlist [default: vocabtree].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::INDEX_NAMES))]
     pub index: Option<String>,
-    /// Similarity measure [default: inlier-ratio].
+    /// Similarity measure [default: a-contrario].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_graph::similarity::SIMILARITY_NAMES))]
     pub similarity: Option<String>,
     /// Shortlist length per image (0: all pairs in a batch build) [default: 12].
     #[arg(long)]
     pub candidates: Option<usize>,
+    /// Batch builds with a shortlist: after the shortlist, verify up to N more pairs per image
+    /// that close a triangle of the links found (neighbours of verified neighbours; 0: off)
+    /// [default: 6].
+    #[arg(long, value_name = "N")]
+    pub transitive: Option<usize>,
     /// Lowe's ratio of the descriptor matching [default: 0.8].
     #[arg(long)]
     pub ratio: Option<f32>,
@@ -91,6 +98,7 @@ impl BuildArgs {
             index: self.index.clone().unwrap_or(d.index),
             similarity: self.similarity.clone().unwrap_or(d.similarity),
             candidates: self.candidates.unwrap_or(d.candidates),
+            transitive: self.transitive.unwrap_or(d.transitive),
             ratio: self.ratio.unwrap_or(d.ratio),
             seed: self.seed.unwrap_or(d.seed),
             online: self.online,

@@ -32,8 +32,9 @@ pub struct RelposeArgs {
     pub image_a: PathBuf,
     /// Image B.
     pub image_b: PathBuf,
-    /// Verifier: eight-point, eight-point-essential, planar, homography, five-point.
-    #[arg(long, default_value = "planar")]
+    /// Verifier: auto (five-point for a pinhole camera, planar for panoramas, as `build`),
+    /// eight-point, eight-point-essential, planar, homography, five-point.
+    #[arg(long, default_value = "auto")]
     pub verifier: String,
     /// Lowe's ratio of the matching.
     #[arg(long, default_value_t = topomap_traits::DEFAULT_RATIO)]
@@ -89,11 +90,16 @@ pub fn pose_json(pose: Option<&RelativePose>) -> (Value, Value, Value, Value) {
 /// Runs `topomap relpose`.
 pub fn run(args: &RelposeArgs, ctx: &Ctx) -> Result<Value> {
     let spec = parse_camera(&args.camera)?;
-    let verifier = topomap_robust::verifier_by_name(&args.verifier).map_err(|e| {
+    let resolved = topomap_map::config::BuildConfig {
+        camera: spec.to_string(),
+        verifier: args.verifier.clone(),
+        ..Default::default()
+    };
+    let verifier = topomap_robust::verifier_by_name(resolved.verifier_name()?).map_err(|e| {
         Error::new(
             e.kind(),
             format!(
-                "--verifier: {e}; known: {}",
+                "--verifier: {e}; known: auto, {}",
                 topomap_robust::VERIFIER_NAMES.join(", ")
             ),
         )

@@ -1,0 +1,81 @@
+//! The fidelity harness's CI subset: the default `BuildConfig` on one generated world nobody tuned
+//! for and on the quick real sets, against targets. The full table (24 worlds, every real set,
+//! OpenCV side by side) is `cargo run --release -p topomap-eval --bin fidelity`; its numbers are in
+//! benches/README.md.
+//!
+//! The real sets live in `../shared/data` beside the project; without it their checks print a
+//! message and are skipped (a user's clone).
+
+use topomap_eval::real::{RealSet, real_sets, run_real};
+use topomap_eval::row::Row;
+use topomap_eval::worlds::{CameraKind, WorldSource, WorldSpec, run_world};
+use topomap_map::BuildConfig;
+
+fn real(name_part: &str) -> Option<RealSet> {
+    let (sets, missing) = real_sets();
+    for m in missing {
+        eprintln!("fidelity: ../shared/data/{m} is absent: its checks are skipped");
+    }
+    sets.into_iter()
+        .filter_map(Result::ok)
+        .find(|s| s.name.contains(name_part))
+}
+
+fn real_row(name_part: &str) -> Option<Row> {
+    let Some(set) = real(name_part) else {
+        eprintln!("fidelity: no real set {name_part:?} (../shared/data absent): skipped");
+        return None;
+    };
+    let (run, _) = run_real(&set, &BuildConfig::default()).expect("real set runs");
+    eprintln!("{}", run.row.markdown());
+    Some(run.row)
+}
+
+#[test]
+fn real_360_tour_is_one_map_with_its_neighbour_links() {
+    let Some(row) = real_row("ZInD") else { return };
+    // Before the a-contrario acceptance: 1 edge, 31 components, 1 of 6 near pairs, 2/32 LOO.
+    let near = row.near_pairs.expect("near pairs");
+    assert!(near.rate() >= 0.9, "near pairs {near:?}");
+    assert!(row.components.expect("components") <= 3, "{row:?}");
+    let loo = row.loo_localization.expect("leave-one-out");
+    assert!(loo.rate() >= 0.75, "leave-one-out {loo:?}");
+}
+
+#[test]
+fn hand_held_pairs_get_their_poses() {
+    for set in ["TUM fr3", "fountain"] {
+        let Some(row) = real_row(set) else { continue };
+        // Before the camera-chosen verifier: 26/28 (TUM) and 16/19 (fountain) pairs without a
+        // right pose; OpenCV's findEssentialMat + recoverPose fails none.
+        let gt = row.gt_poses.expect("ground-truth pairs");
+        assert!(
+            gt.failures() * 10 <= gt.pairs,
+            "{set}: {} of {} pairs without a right pose",
+            gt.failures(),
+            gt.pairs
+        );
+    }
+}
+
+#[test]
+fn a_generated_world_is_mapped_without_false_links() {
+    let spec = WorldSpec {
+        source: WorldSource::Generated(1001),
+        camera: CameraKind::Equirect,
+        seed: 1,
+    };
+    let run = run_world(&spec, &BuildConfig::default()).expect("world runs");
+    let row = &run.run.row;
+    eprintln!("{}", row.markdown());
+    let false_links = row.false_links.expect("covisibility truth");
+    assert!(
+        false_links * 50 <= row.edges,
+        "{false_links} of {} links join views that share no surface",
+        row.edges
+    );
+    let near = row.near_pairs.expect("near pairs");
+    assert!(near.rate() >= 0.8, "near pairs {near:?}");
+    let loo = row.loo_localization.expect("leave-one-out");
+    assert!(loo.rate() >= 0.95, "leave-one-out {loo:?}");
+}
