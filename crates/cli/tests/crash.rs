@@ -57,6 +57,11 @@ fn killed_online_build_keeps_every_reported_image() {
         &spec,
         "--map",
         s(&map),
+        // The scenario needs a run that adds frames for a while: with the navigation paper's
+        // fixed ratio most of these frames become nodes (the default a-contrario acceptance links
+        // more of them to the map, and the run ends before the kill).
+        "--similarity",
+        "inlier-ratio",
     ];
     let mut child = Command::new(env!("CARGO_BIN_EXE_topomap"))
         .args(args)

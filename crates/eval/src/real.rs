@@ -441,6 +441,14 @@ pub fn run_real(
     use topomap_map::progress::Progress;
     use topomap_traits::{Error, ErrorKind};
 
+    // The set's camera decides an "auto" verifier (and is the map's default camera).
+    let config = &topomap_map::BuildConfig {
+        camera: set
+            .images
+            .first()
+            .map_or_else(|| config.camera.clone(), |im| im.camera.clone()),
+        ..config.clone()
+    };
     let pipeline = topomap_map::Pipeline::new(config)?;
     let quiet = Progress::new(true);
     let mut extracted = Vec::with_capacity(set.images.len());

@@ -9,9 +9,9 @@
 //! | `"inlier-ratio"` | `r = inliers / min(features_a, features_b)` when `r > 0.05` | navigation |
 //! | `"inlier-count"` | number of inliers when at least `min_inliers` | image collections |
 //! | `"appearance"` | number of ratio-test matches when at least `min_matches` | hierarchical map, step 1 |
-//! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < max_log10_nfa`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
+//! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < −5`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
 //!
-//! **The default** (`"a-contrario"`, [`Significant`]) keeps the navigation paper's weight `r` (so
+//! **`"a-contrario"`** ([`Significant`]) keeps the navigation paper's weight `r` (so
 //! `1/S` routes as there) but accepts a link by the a-contrario test of
 //! [`topomap_robust::acontrario`] instead of `r > 0.05`: 77 inliers among 2080 features of two real
 //! panoramas (`r = 0.037`) are certain, 12 among 15 of two small crops may be chance. The fixed ratio
@@ -215,7 +215,7 @@ impl Similarity for InlierCount {
     }
 }
 
-/// The default measure: the navigation paper's inlier ratio `r = inliers / min(features_a,
+/// The a-contrario measure: the navigation paper's inlier ratio `r = inliers / min(features_a,
 /// features_b)` on links whose model is significant a contrario (see the module docs):
 /// `S = r` when the verification is usable, has at least [`MIN_INLIERS`](topomap_robust::verifier::MIN_INLIERS)
 /// inliers (the papers' "more than 8") and `log10 NFA < max_log10_nfa`, else 0. A verification
@@ -223,15 +223,25 @@ impl Similarity for InlierCount {
 /// gives 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Significant {
-    /// Largest `log10` of the number of false alarms of a link. Default 0: fewer than one model as
-    /// good expected from unrelated images (ORSA's ε = 1). Must not be NaN.
+    /// Largest `log10` of the number of false alarms of a link. Default
+    /// [`DEFAULT_MAX_LOG10_NFA`]. Must not be NaN.
     pub max_log10_nfa: f64,
 }
 
+/// The default acceptance of [`Significant`]: `log10 NFA < −5`. ORSA's ε = 1 bounds the false
+/// models of one pair test; a map tests `n · (k + transitive)` pairs, so ε = 10⁻⁵ keeps the
+/// expected number of chance links of a whole map under one up to 10⁵ candidate pairs (about
+/// 5 000 images at the default shortlist). On the fidelity harness (benches/README.md) the links
+/// between images of different worlds and sets that ε = 1 accepted had a median `log10 NFA` of
+/// −5.5 and true links a 5 % quantile of −12.6 or lower.
+pub const DEFAULT_MAX_LOG10_NFA: f64 = -5.0;
+
 impl Default for Significant {
-    /// `max_log10_nfa = 0` (ε = 1).
+    /// `max_log10_nfa =` [`DEFAULT_MAX_LOG10_NFA`].
     fn default() -> Self {
-        Significant { max_log10_nfa: 0.0 }
+        Significant {
+            max_log10_nfa: DEFAULT_MAX_LOG10_NFA,
+        }
     }
 }
 
@@ -436,17 +446,17 @@ mod tests {
         v.log10_nfa = None;
         // No significance computed: no edge.
         assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
-        v.log10_nfa = Some(-3.0);
+        v.log10_nfa = Some(-8.0);
         // r = 30 / 200, below the navigation paper's 0.05 would not matter.
         assert_eq!(
             m.similarity(&evidence(Some(&v), None)).unwrap(),
             30.0 / 200.0
         );
-        v.log10_nfa = Some(0.5);
+        v.log10_nfa = Some(-4.0);
         assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
         // A small ratio that the fixed 0.05 rejects is a link when significant.
         let mut w = verification(100, 9, 0.5, Outcome::Planar);
-        w.log10_nfa = Some(-1.0);
+        w.log10_nfa = Some(-6.0);
         assert_eq!(
             m.similarity(&evidence(Some(&w), None)).unwrap(),
             9.0 / 200.0

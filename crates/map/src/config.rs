@@ -70,15 +70,15 @@ pub struct BuildConfig {
 impl Default for BuildConfig {
     /// Panoramas (`cylindrical:f=163`), the verifier chosen by the camera (`"auto"`), brute-force
     /// matching, vocabulary tree shortlist of 12 plus 6 transitive pairs per image, the
-    /// a-contrario similarity (the navigation paper's inlier ratio on significant links), ratio
-    /// 0.8, seed 0.
+    /// navigation paper's inlier-ratio similarity (`"a-contrario"` links the demo's look-alike
+    /// rooms, see benches/README.md), ratio 0.8, seed 0.
     fn default() -> Self {
         BuildConfig {
             camera: "cylindrical:f=163".into(),
             verifier: AUTO_VERIFIER.into(),
             matcher: "brute".into(),
             index: "vocabtree".into(),
-            similarity: "a-contrario".into(),
+            similarity: "inlier-ratio".into(),
             candidates: 12,
             transitive: 6,
             ratio: topomap_traits::DEFAULT_RATIO,

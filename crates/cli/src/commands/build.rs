@@ -49,7 +49,7 @@ pub struct BuildArgs {
     /// Image index for the shortlist [default: vocabtree].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::INDEX_NAMES))]
     pub index: Option<String>,
-    /// Similarity measure [default: a-contrario].
+    /// Similarity measure [default: inlier-ratio].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_graph::similarity::SIMILARITY_NAMES))]
     pub similarity: Option<String>,
     /// Shortlist length per image (0: all pairs in a batch build) [default: 12].
