@@ -109,18 +109,43 @@ pub fn model() -> TwoViewModel {
 }
 
 /// A verification with the given inlier mask, residuals and outcome (no model for
-/// [`Outcome::Degenerate`], score = number of inliers).
+/// [`Outcome::Degenerate`], score = number of inliers, significance from
+/// [`fixture_log10_nfa`]).
 pub fn verification(inliers: Vec<bool>, residuals: Vec<f64>, outcome: Outcome) -> Verification {
-    let score = inliers.iter().filter(|&&b| b).count() as f64;
+    let k = inliers.iter().filter(|&&b| b).count();
+    let has_model = outcome != Outcome::Degenerate;
     Verification {
-        model: (outcome != Outcome::Degenerate).then(model),
+        model: has_model.then(model),
+        log10_nfa: has_model.then(|| fixture_log10_nfa(inliers.len(), k)),
         inliers,
         residuals,
-        score,
+        score: k as f64,
         iterations: 100,
         outcome,
-        log10_nfa: None,
     }
+}
+
+/// The a-contrario significance a 7-point fundamental matrix with `k` of `n` matches within 1 px
+/// would have in a 1000 × 1000 image (`α = 2 · 1414 / 10⁶`): `min_{8 ≤ j ≤ k} log10 (n − 7) ·
+/// C(n, j) · C(j, 7) · α^(j − 7)`, the number of false alarms of `topomap_robust::acontrario`
+/// (non-increasing in `k`; `+∞` for `k ≤ 7`).
+pub fn fixture_log10_nfa(n: usize, k: usize) -> f64 {
+    const S: usize = 7;
+    if k <= S || n <= S {
+        return f64::INFINITY;
+    }
+    let alpha = (2.0 * 1414.0 / 1e6f64).log10();
+    let lf: Vec<f64> = std::iter::once(0.0)
+        .chain((1..=n).scan(0.0, |acc, i| {
+            *acc += (i as f64).log10();
+            Some(*acc)
+        }))
+        .collect();
+    let choose = |a: usize, b: usize| lf[a] - lf[b] - lf[a - b];
+    let tests = ((n - S) as f64).log10();
+    (S + 1..=k.min(n))
+        .map(|j| tests + choose(n, j) + choose(j, S) + (j - S) as f64 * alpha)
+        .fold(f64::INFINITY, f64::min)
 }
 
 const OUTCOMES: [Outcome; 5] = [

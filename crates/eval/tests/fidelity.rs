@@ -5,6 +5,7 @@
 //!
 //! The real sets live in `../shared/data` beside the project; without it their checks print a
 //! message and are skipped (a user's clone).
+#![allow(clippy::expect_used)] // test fixtures fail loudly
 
 use topomap_eval::real::{RealSet, real_sets, run_real};
 use topomap_eval::row::Row;
@@ -41,7 +42,6 @@ fn real_row(name_part: &str, config: &BuildConfig) -> Option<Row> {
 }
 
 #[test]
-#[ignore = "a-contrario targets not yet measured at log10 NFA < -5 with transitive pairs; run with --ignored"]
 fn real_360_tour_is_one_map_with_its_neighbour_links() {
     let Some(row) = real_row("ZInD", &a_contrario()) else {
         return;
@@ -73,7 +73,6 @@ fn hand_held_pairs_get_their_poses() {
 }
 
 #[test]
-#[ignore = "a-contrario targets not yet measured at log10 NFA < -5 with transitive pairs; run with --ignored"]
 fn a_generated_world_is_mapped_without_false_links() {
     let spec = WorldSpec {
         source: WorldSource::Generated(1001),

@@ -9,7 +9,7 @@
 //! | `"inlier-ratio"` | `r = inliers / min(features_a, features_b)` when `r > 0.05` | navigation |
 //! | `"inlier-count"` | number of inliers when at least `min_inliers` | image collections |
 //! | `"appearance"` | number of ratio-test matches when at least `min_matches` | hierarchical map, step 1 |
-//! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < −5`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
+//! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < 0`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
 //!
 //! **`"a-contrario"`** ([`Significant`]) keeps the navigation paper's weight `r` (so
 //! `1/S` routes as there) but accepts a link by the a-contrario test of
@@ -217,8 +217,9 @@ impl Similarity for InlierCount {
 
 /// The a-contrario measure: the navigation paper's inlier ratio `r = inliers / min(features_a,
 /// features_b)` on links whose model is significant a contrario (see the module docs):
-/// `S = r` when the verification is usable, has at least [`MIN_INLIERS`](topomap_robust::verifier::MIN_INLIERS)
-/// inliers (the papers' "more than 8") and `log10 NFA < max_log10_nfa`, else 0. A verification
+/// `S = r` when the verification is usable, has at least
+/// [`MIN_INLIERS`](topomap_robust::verifier::MIN_INLIERS) inliers (the papers' "more than 8") and
+/// `log10 NFA < max_log10_nfa`, else 0. A verification
 /// without a significance ([`Verification::log10_nfa`] `None`, a verifier that does not compute one)
 /// gives 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -228,13 +229,14 @@ pub struct Significant {
     pub max_log10_nfa: f64,
 }
 
-/// The default acceptance of [`Significant`]: `log10 NFA < −5`. ORSA's ε = 1 bounds the false
-/// models of one pair test; a map tests `n · (k + transitive)` pairs, so ε = 10⁻⁵ keeps the
-/// expected number of chance links of a whole map under one up to 10⁵ candidate pairs (about
-/// 5 000 images at the default shortlist). On the fidelity harness (benches/README.md) the links
-/// between images of different worlds and sets that ε = 1 accepted had a median `log10 NFA` of
-/// −5.5 and true links a 5 % quantile of −12.6 or lower.
-pub const DEFAULT_MAX_LOG10_NFA: f64 = -5.0;
+/// The default acceptance of [`Significant`]: `log10 NFA < 0`, ORSA's ε = 1 (fewer than one model
+/// as good expected from unrelated images, per pair). Chosen on the fidelity harness
+/// (benches/README.md): on the real 360° tour ε = 1 links 6 of 6 near pairs into 2 components
+/// (leave-one-out 26/32), ε = 10⁻⁵ 4 of 6 into 13 (20/32). The price is chance links: 113 of 1296
+/// pairs of images of different worlds and sets were linked at ε = 1, with a median `log10 NFA`
+/// of −5.5; a collection-level ε (one chance link per map) needs the number of candidate pairs,
+/// which a [`Similarity`] does not see.
+pub const DEFAULT_MAX_LOG10_NFA: f64 = 0.0;
 
 impl Default for Significant {
     /// `max_log10_nfa =` [`DEFAULT_MAX_LOG10_NFA`].
@@ -452,7 +454,7 @@ mod tests {
             m.similarity(&evidence(Some(&v), None)).unwrap(),
             30.0 / 200.0
         );
-        v.log10_nfa = Some(-4.0);
+        v.log10_nfa = Some(0.5);
         assert_eq!(m.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
         // A small ratio that the fixed 0.05 rejects is a link when significant.
         let mut w = verification(100, 9, 0.5, Outcome::Planar);

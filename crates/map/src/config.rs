@@ -69,7 +69,7 @@ pub struct BuildConfig {
 
 impl Default for BuildConfig {
     /// Panoramas (`cylindrical:f=163`), the verifier chosen by the camera (`"auto"`), brute-force
-    /// matching, vocabulary tree shortlist of 12 plus 6 transitive pairs per image, the
+    /// matching, vocabulary tree shortlist of 12 (no transitive pairs), the
     /// navigation paper's inlier-ratio similarity (`"a-contrario"` links the demo's look-alike
     /// rooms, see benches/README.md), ratio 0.8, seed 0.
     fn default() -> Self {
@@ -80,7 +80,7 @@ impl Default for BuildConfig {
             index: "vocabtree".into(),
             similarity: "inlier-ratio".into(),
             candidates: 12,
-            transitive: 6,
+            transitive: 0,
             ratio: topomap_traits::DEFAULT_RATIO,
             seed: 0,
             online: false,

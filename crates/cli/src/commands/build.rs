@@ -57,7 +57,7 @@ pub struct BuildArgs {
     pub candidates: Option<usize>,
     /// Batch builds with a shortlist: after the shortlist, verify up to N more pairs per image
     /// that close a triangle of the links found (neighbours of verified neighbours; 0: off)
-    /// [default: 6].
+    /// [default: 0].
     #[arg(long, value_name = "N")]
     pub transitive: Option<usize>,
     /// Lowe's ratio of the descriptor matching [default: 0.8].
