@@ -12,7 +12,6 @@
 //! replaced; nothing else in `OUT` is touched.
 
 use std::collections::BTreeMap;
-use std::f64::consts::TAU;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -20,7 +19,6 @@ use std::time::Instant;
 
 use petgraph::visit::EdgeRef;
 use serde::Serialize;
-use topomap_geometry::camera_spec::CameraSpec;
 use topomap_graph::build::{BuildParams, CandidatePairs, build_appearance_graph_with};
 use topomap_graph::cluster::{NormalizedCut, adjusted_rand_index};
 use topomap_graph::registry::reducer_by_name;
@@ -143,12 +141,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
     let plan = FloorPlan::office();
     let world = World::new(&plan, &WorldParams::default())?;
     let camera = default_panorama()?;
-    let cp = camera.params();
-    let spec = CameraSpec::Cylindrical {
-        f: cp.focal_v,
-        cy: Some(cp.cy),
-        u0: -cp.azimuth_offset * f64::from(cp.width) / TAU,
-    };
+    let spec = topomap_sim::render::cylindrical_spec(&camera);
     let poses = survey_poses(&plan, 1.0, 0.4, Some(args.seed))?;
     timings.world = t.elapsed().as_secs_f64();
     say(&format!(

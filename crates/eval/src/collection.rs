@@ -179,7 +179,7 @@ pub fn run_collection(
             .filter(|&&e| e > GROSS_HEADING_ERROR)
             .count(),
     );
-    row.heading_median = median(&mut heading_errors);
+    row.heading_median = topomap_robust::sigma::median_in_place(&mut heading_errors);
     row.edge_pose_failures = Some(failures);
 
     // Clusters against rooms, leave-one-out.
@@ -232,18 +232,4 @@ pub fn components(n: usize, edges: &[(usize, usize)]) -> usize {
     roots.sort_unstable();
     roots.dedup();
     roots.len()
-}
-
-/// The median of `v` (sorted in place), `None` when empty.
-pub fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    Some(if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    })
 }

@@ -398,7 +398,8 @@ pub fn pose_stats(
     pairs: &[(usize, usize)],
     estimates: &[Option<RelativePose>],
 ) -> crate::row::PoseStats {
-    use crate::collection::{MIN_POSE_BASELINE, median, pose_is_wrong};
+    use crate::collection::{MIN_POSE_BASELINE, pose_is_wrong};
+    use topomap_robust::sigma::median_in_place;
     let mut s = crate::row::PoseStats::default();
     let (mut rot, mut dir) = (Vec::new(), Vec::new());
     for (&(a, b), est) in pairs.iter().zip(estimates) {
@@ -420,8 +421,8 @@ pub fn pose_stats(
             }
         }
     }
-    s.rotation_median = median(&mut rot);
-    s.direction_median = median(&mut dir);
+    s.rotation_median = median_in_place(&mut rot);
+    s.direction_median = median_in_place(&mut dir);
     s
 }
 

@@ -2,11 +2,8 @@
 //! [`topomap_sim::generate`], surveyed with a panoramic or a pinhole camera, rendered with
 //! ground truth (covisibility from the renderer), mapped with the default pipeline.
 
-use std::f64::consts::TAU;
-
 use rayon::prelude::*;
 use topomap_geometry::camera::{AnyCamera, Equirectangular, Pinhole, PinholeParams};
-use topomap_geometry::camera_spec::CameraSpec;
 use topomap_map::build::{Extracted, extract_gray};
 use topomap_map::evaluate::TruthPose;
 use topomap_map::progress::Progress;
@@ -40,12 +37,7 @@ impl CameraKind {
         Ok(match self {
             CameraKind::Cylindrical => {
                 let camera = default_panorama()?;
-                let cp = camera.params();
-                let spec = CameraSpec::Cylindrical {
-                    f: cp.focal_v,
-                    cy: Some(cp.cy),
-                    u0: -cp.azimuth_offset * f64::from(cp.width) / TAU,
-                };
+                let spec = topomap_sim::render::cylindrical_spec(&camera);
                 (AnyCamera::Cylindrical(camera), spec.to_string())
             }
             CameraKind::Equirect => (

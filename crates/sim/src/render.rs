@@ -60,6 +60,17 @@ pub fn default_panorama() -> Result<Cylindrical> {
     Ok(Cylindrical::new(p)?)
 }
 
+/// The camera spec (`cylindrical:f=…,cy=…,u0=…`) that describes `camera`, for building a map of
+/// its renders.
+pub fn cylindrical_spec(camera: &Cylindrical) -> topomap_geometry::camera_spec::CameraSpec {
+    let cp = camera.params();
+    topomap_geometry::camera_spec::CameraSpec::Cylindrical {
+        f: cp.focal_v,
+        cy: Some(cp.cy),
+        u0: -cp.azimuth_offset * f64::from(cp.width) / TAU,
+    }
+}
+
 /// Parameters of [`World::render`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RenderParams {
