@@ -620,6 +620,7 @@ mod tests {
             iterations: 1,
             outcome: topomap_traits::Outcome::Verified,
             log10_nfa: None,
+            log10_nfa_off_plane: None,
         };
         let acc = evaluate(Task::FivePoint, &scene, &v);
         assert_eq!((acc.recall, acc.precision), (1.0, 1.0));

@@ -110,13 +110,15 @@ pub fn model() -> TwoViewModel {
 
 /// A verification with the given inlier mask, residuals and outcome (no model for
 /// [`Outcome::Degenerate`], score = number of inliers, significance from
-/// [`fixture_log10_nfa`]).
+/// [`fixture_log10_nfa`]; half the inliers, rounded down, on the support's largest plane, so the
+/// significance off it is that of the other half among the matches off it).
 pub fn verification(inliers: Vec<bool>, residuals: Vec<f64>, outcome: Outcome) -> Verification {
     let k = inliers.iter().filter(|&&b| b).count();
     let has_model = outcome != Outcome::Degenerate;
     Verification {
         model: has_model.then(model),
         log10_nfa: has_model.then(|| fixture_log10_nfa(inliers.len(), k)),
+        log10_nfa_off_plane: has_model.then(|| fixture_log10_nfa(inliers.len() - k / 2, k - k / 2)),
         inliers,
         residuals,
         score: k as f64,

@@ -1689,6 +1689,7 @@ mod tests {
                 iterations,
                 outcome,
                 log10_nfa: None,
+                log10_nfa_off_plane: None,
             })
         }
     }
@@ -1863,6 +1864,7 @@ mod tests {
                 iterations: 1,
                 outcome: Outcome::Verified,
                 log10_nfa: None,
+                log10_nfa_off_plane: None,
             })
         }
     }

@@ -342,6 +342,14 @@ pub struct Verification {
     /// number of models this good expected from unrelated images (below 0: fewer than one). `None`
     /// when the verifier does not compute it or found no model. See `topomap_robust::acontrario`.
     pub log10_nfa: Option<f64>,
+    /// The same significance for the inliers off the support's largest structure, that structure
+    /// and its tentative matches taken away: how much of the support one plane (one poster seen
+    /// in two rooms, a ceiling of identical tiles, a brick wall) cannot account for. The structure
+    /// is the largest plane (one homography on bearings within the inlier threshold), or for a
+    /// pure rotation, which explains every point by one homography, the densest cap of the
+    /// inliers. `+∞` when every inlier is on it, `None` when the verifier does not compute it.
+    /// See `topomap_robust::structure`.
+    pub log10_nfa_off_plane: Option<f64>,
 }
 
 impl Verification {
@@ -360,6 +368,7 @@ impl Verification {
             iterations,
             outcome: Outcome::Degenerate,
             log10_nfa: None,
+            log10_nfa_off_plane: None,
         }
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! Renders the survey panoramas of [`FloorPlan::office`] (a corridor and six offices, two of which
 //! share posters), builds the map into `OUT/map.sqlite` (vocabulary-tree shortlist, brute-force
-//! ratio-test matching, planar 4-point verifier on bearings, inlier-ratio similarity — the
+//! ratio-test matching, planar 4-point verifier on bearings, the default similarity — the
 //! navigation paper's pipeline), reduces it to a connected dominating set, clusters it with the
 //! normalized cut, runs the leave-one-out evaluations against the ground truth of the simulator,
 //! drives the subgoal controller between rooms, and writes `report.md`, `report.json` and four
@@ -96,6 +96,8 @@ struct Report {
     images: usize,
     rooms: usize,
     pairs_verified: usize,
+    /// The similarity measure of the map (the registry name `"auto"` resolves to).
+    similarity: String,
     edges_appearance_only: usize,
     edges_geometric: usize,
     cross_room_edges_appearance_only: usize,
@@ -372,7 +374,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         (
             "graph.svg",
             Picture {
-                title: "appearance graph (planar verifier, inlier ratio)",
+                title: "appearance graph (planar verifier, default similarity)",
                 positions: &positions,
                 edges: &edges,
                 labels: Some(&rooms_u32),
@@ -431,6 +433,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         images: summary.images,
         rooms: plan.rooms.len(),
         pairs_verified: summary.pairs_verified,
+        similarity: map.pipeline.similarity.name().to_string(),
         edges_appearance_only: appearance.graph.edge_count(),
         edges_geometric: graph.graph.edge_count(),
         cross_room_edges_appearance_only: cross_room_appearance,
@@ -571,9 +574,9 @@ fn markdown(r: &Report) -> String {
         s,
         "{} panoramas in {} rooms (a corridor and six offices; N1 and S3 share posters), \
          1 m survey grid plus poses through every door. Map: vocabulary-tree shortlist of 12, \
-         brute-force ratio-test matching, planar 4-point verifier on bearings, inlier-ratio \
+         brute-force ratio-test matching, planar 4-point verifier on bearings, {} \
          similarity. {} image pairs verified.\n",
-        r.images, r.rooms, r.pairs_verified
+        r.images, r.rooms, r.similarity, r.pairs_verified
     );
     let _ = writeln!(s, "| measure | this run | paper |");
     let _ = writeln!(s, "|---|---|---|");

@@ -10,6 +10,7 @@
 //! | `"inlier-count"` | number of inliers when at least `min_inliers` | image collections |
 //! | `"appearance"` | number of ratio-test matches when at least `min_matches` | hierarchical map, step 1 |
 //! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < 0`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
+//! | `"a-contrario-spread"` | as `"a-contrario"`, and the inliers off their largest structure (a plane; a pure rotation's densest cap) are significant too | a support that one repeated structure cannot explain |
 //!
 //! **`"a-contrario"`** ([`Significant`]) keeps the navigation paper's weight `r` (so
 //! `1/S` routes as there) but accepts a link by the a-contrario test of
@@ -17,6 +18,17 @@
 //! panoramas (`r = 0.037`) are certain, 12 among 15 of two small crops may be chance. The fixed ratio
 //! changes meaning with the number of features, the image size and the camera; the number of false
 //! alarms does not.
+//!
+//! **`"a-contrario-spread"`** (`Significant::spread`) also asks where the support lies. One plane
+//! can be matched between places that share nothing else: a poster hung in two rooms, a ceiling
+//! of identical tiles, a brick wall (`topomap_robust::structure`). A verified link must then stay
+//! significant without its largest planar structure
+//! ([`Verification::log10_nfa_off_plane`]; for a pure rotation, whose points one homography
+//! explains near or far, the structure is the densest cap of 22.5°: one poster seen from two
+//! places is a rotation within it). A planar outcome is one plane by what it says, so it is no
+//! spread link. The price is true links whose support is one wall or a couple of small
+//! clusters: between the weakly textured panoramas of the real 360° home tour most neighbour
+//! links are such (benches/README.md).
 //!
 //! **Outcomes.** The geometric measures (`binary`, `inlier-ratio`, `inlier-count`) count inliers
 //! only when the verification ended [`Outcome::Verified`], [`Outcome::Planar`] or
@@ -38,12 +50,13 @@ use topomap_robust::sigma::is_edge_under_global_cut;
 use topomap_traits::{Error, Outcome, PairEvidence, Result, Similarity, Verification};
 
 /// Registry names of the measures, in the order of [`similarity_by_name`].
-pub const SIMILARITY_NAMES: [&str; 5] = [
+pub const SIMILARITY_NAMES: [&str; 6] = [
     "binary",
     "inlier-ratio",
     "inlier-count",
     "appearance",
     "a-contrario",
+    "a-contrario-spread",
 ];
 
 /// The measure called `name` (see [`SIMILARITY_NAMES`]) with its default parameters.
@@ -56,6 +69,7 @@ pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
         "inlier-count" => Ok(Box::new(InlierCount::default())),
         "appearance" => Ok(Box::new(Appearance::default())),
         "a-contrario" => Ok(Box::new(Significant::default())),
+        "a-contrario-spread" => Ok(Box::new(Significant::spread())),
         _ => Err(crate::registry::not_found(
             "similarity",
             name,
@@ -227,6 +241,10 @@ pub struct Significant {
     /// Largest `log10` of the number of false alarms of a link. Default
     /// [`DEFAULT_MAX_LOG10_NFA`]. Must not be NaN.
     pub max_log10_nfa: f64,
+    /// Whether a link must also be significant without its largest structure
+    /// ([`Verification::log10_nfa_off_plane`] below `max_log10_nfa`; a verification without that
+    /// significance gives 0). `"a-contrario-spread"` when set, `"a-contrario"` otherwise.
+    pub require_spread: bool,
 }
 
 /// The default acceptance of [`Significant`]: `log10 NFA < 0`, ORSA's ε = 1 (fewer than one model
@@ -243,13 +261,29 @@ impl Default for Significant {
     fn default() -> Self {
         Significant {
             max_log10_nfa: DEFAULT_MAX_LOG10_NFA,
+            require_spread: false,
+        }
+    }
+}
+
+impl Significant {
+    /// The `"a-contrario-spread"` measure: the default acceptance level, and support that stays
+    /// significant without its largest plane.
+    pub fn spread() -> Self {
+        Significant {
+            require_spread: true,
+            ..Significant::default()
         }
     }
 }
 
 impl Similarity for Significant {
     fn name(&self) -> &str {
-        "a-contrario"
+        if self.require_spread {
+            "a-contrario-spread"
+        } else {
+            "a-contrario"
+        }
     }
     /// Errors: a NaN `max_log10_nfa` ([`ErrorKind::InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)).
     fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
@@ -259,7 +293,10 @@ impl Similarity for Significant {
         let Some(v) = usable(e) else { return Ok(0.0) };
         let denom = e.features_a.min(e.features_b);
         let k = v.n_inliers();
-        let significant = v.log10_nfa.is_some_and(|x| x < self.max_log10_nfa);
+        let eps = self.max_log10_nfa;
+        // The support must stay significant without its largest structure.
+        let spread = !self.require_spread || v.log10_nfa_off_plane.is_some_and(|x| x < eps);
+        let significant = v.log10_nfa.is_some_and(|x| x < eps) && spread;
         if denom == 0 || k < topomap_robust::verifier::MIN_INLIERS || !significant {
             return Ok(0.0);
         }
@@ -336,8 +373,10 @@ mod tests {
             score: k as f64,
             iterations: 10,
             outcome,
-            // What a verifier reports for 60 inliers at 0.5 px among 100 (significant).
+            // What a verifier reports for 60 inliers at 0.5 px among 100 (significant), half of
+            // them off their largest plane.
             log10_nfa: Some(-10.0),
+            log10_nfa_off_plane: Some(-4.0),
         }
     }
 
@@ -478,8 +517,47 @@ mod tests {
         assert_eq!(m.similarity(&evidence(Some(&deg), None)).unwrap(), 0.0);
         let nan = Significant {
             max_log10_nfa: f64::NAN,
+            ..Significant::default()
         };
         assert!(nan.similarity(&evidence(Some(&v), None)).is_err());
+    }
+
+    #[test]
+    fn a_contrario_spread_needs_support_off_the_largest_plane() {
+        let (plain, spread) = (Significant::default(), Significant::spread());
+        assert_eq!(plain.name(), "a-contrario");
+        assert_eq!(spread.name(), "a-contrario-spread");
+        let mut v = verification(100, 30, 0.5, Outcome::Verified);
+        v.log10_nfa = Some(-12.0);
+        // All the support on one plane (a poster seen in two rooms): no spread link.
+        v.log10_nfa_off_plane = Some(f64::INFINITY);
+        let e = evidence(Some(&v), None);
+        assert_eq!(plain.similarity(&e).unwrap(), 30.0 / 200.0);
+        assert_eq!(spread.similarity(&e).unwrap(), 0.0);
+        // Off-plane support that chance explains: still none.
+        v.log10_nfa_off_plane = Some(2.0);
+        assert_eq!(spread.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+        // Significant without the plane: the same weight as the plain measure.
+        v.log10_nfa_off_plane = Some(-3.0);
+        assert_eq!(
+            spread.similarity(&evidence(Some(&v), None)).unwrap(),
+            30.0 / 200.0
+        );
+        // Not computed: no spread link.
+        v.log10_nfa_off_plane = None;
+        assert_eq!(spread.similarity(&evidence(Some(&v), None)).unwrap(), 0.0);
+        // Planar and pure-rotation outcomes too (a rotation's structure is its densest cap).
+        for outcome in [Outcome::Planar, Outcome::PureRotation] {
+            let mut w = verification(100, 30, 0.5, outcome);
+            w.log10_nfa = Some(-12.0);
+            w.log10_nfa_off_plane = Some(f64::INFINITY);
+            assert_eq!(spread.similarity(&evidence(Some(&w), None)).unwrap(), 0.0);
+            w.log10_nfa_off_plane = Some(-3.0);
+            assert_eq!(
+                spread.similarity(&evidence(Some(&w), None)).unwrap(),
+                30.0 / 200.0
+            );
+        }
     }
 
     #[test]

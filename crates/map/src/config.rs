@@ -22,6 +22,9 @@ pub const CONFIG_KEY: &str = "build_config";
 /// The verifier name that picks the verifier by the camera ([`BuildConfig::verifier_name`]).
 pub const AUTO_VERIFIER: &str = "auto";
 
+/// The similarity name that picks the measure by the camera ([`BuildConfig::similarity_name`]).
+pub const AUTO_SIMILARITY: &str = "auto";
+
 /// Everything that decides how a map is built, by registry name (stored in the map, so that
 /// localization and online additions use the same components).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,7 +39,8 @@ pub struct BuildConfig {
     pub matcher: String,
     /// Image index registry name ([`INDEX_NAMES`]).
     pub index: String,
-    /// Similarity registry name ([`topomap_graph::similarity::SIMILARITY_NAMES`]).
+    /// Similarity registry name ([`topomap_graph::similarity::SIMILARITY_NAMES`]) or
+    /// [`AUTO_SIMILARITY`] (chosen by the camera, [`BuildConfig::similarity_name`]).
     pub similarity: String,
     /// Shortlist length per image (0: all pairs in batch builds).
     pub candidates: usize,
@@ -69,9 +73,10 @@ pub struct BuildConfig {
 
 impl Default for BuildConfig {
     /// Panoramas (`cylindrical:f=163`), the verifier chosen by the camera (`"auto"`), brute-force
-    /// matching, vocabulary tree shortlist of 12 (no transitive pairs), the
-    /// navigation paper's inlier-ratio similarity (`"a-contrario"` links the demo's look-alike
-    /// rooms, see benches/README.md), ratio 0.8, seed 0.
+    /// matching, vocabulary tree shortlist of 12 (no transitive pairs), the navigation paper's
+    /// inlier-ratio similarity (`"auto"` is better on the fidelity table's panoramas but changes
+    /// the online builder's maps, which it was not measured on; see benches/README.md), ratio 0.8,
+    /// seed 0.
     fn default() -> Self {
         BuildConfig {
             camera: "cylindrical:f=163".into(),
@@ -134,6 +139,27 @@ impl BuildConfig {
         Ok(match self.camera_spec()? {
             CameraSpec::Pinhole { .. } => "five-point",
             _ => "planar",
+        })
+    }
+
+    /// The similarity's registry name: [`BuildConfig::similarity`], with [`AUTO_SIMILARITY`]
+    /// resolved by the camera: `"a-contrario-spread"` for the panoramas, `"inlier-ratio"` for a
+    /// pinhole camera (not the default yet: see [`BuildConfig::default`]). Chosen on the fidelity
+    /// table (benches/README.md): on the panoramic worlds
+    /// and the real 360° tour the spread test links what the fixed ratio misses (the tour: 1
+    /// edge and 31 components with the ratio) and drops the chance links and the repeated
+    /// structures (unrelated pairs 1 in 1000 against 11); on pinhole views the a-contrario
+    /// acceptance takes in weak links with wrong poses (Strecha castle: headings off on a quarter
+    /// of the links; a generated pinhole world: 7 times the false links), which the ratio keeps out.
+    ///
+    /// Errors: a bad camera spec.
+    pub fn similarity_name(&self) -> Result<&str> {
+        if self.similarity != AUTO_SIMILARITY {
+            return Ok(&self.similarity);
+        }
+        Ok(match self.camera_spec()? {
+            CameraSpec::Pinhole { .. } => "inlier-ratio",
+            _ => "a-contrario-spread",
         })
     }
 
@@ -220,8 +246,13 @@ impl Pipeline {
                 ))
             })?
             .into();
-        let similarity: Arc<dyn Similarity> = similarity_by_name(&config.similarity)
-            .map_err(|e| invalid(e.message().to_string()))?
+        let similarity: Arc<dyn Similarity> = similarity_by_name(config.similarity_name()?)
+            .map_err(|e| {
+                invalid(format!(
+                    "{}; or {AUTO_SIMILARITY:?} (by the camera)",
+                    e.message()
+                ))
+            })?
             .into();
         Ok(Pipeline {
             extractor: Arc::new(SiftExtractor::new(SiftParams::default())?),
@@ -255,5 +286,52 @@ impl Pipeline {
         )?;
         let s = similarity.similarity(&record.evidence(sigma))?;
         Ok((record, if s.is_finite() && s > 0.0 { s } else { 0.0 }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use topomap_traits::HasErrorKind;
+
+    #[test]
+    fn auto_names_resolve_by_the_camera() {
+        let pano = BuildConfig {
+            similarity: AUTO_SIMILARITY.into(),
+            ..BuildConfig::default()
+        };
+        let pinhole = BuildConfig {
+            camera: "pinhole:fx=500,fy=500,cx=320,cy=240".into(),
+            ..pano.clone()
+        };
+        assert_eq!(pano.verifier_name().unwrap(), "planar");
+        assert_eq!(pano.similarity_name().unwrap(), "a-contrario-spread");
+        assert_eq!(pinhole.verifier_name().unwrap(), "five-point");
+        assert_eq!(pinhole.similarity_name().unwrap(), "inlier-ratio");
+        assert_eq!(
+            pano.pipeline().unwrap().similarity.name(),
+            "a-contrario-spread"
+        );
+        assert_eq!(
+            pinhole.pipeline().unwrap().similarity.name(),
+            "inlier-ratio"
+        );
+        // A named measure passes through; the default stays the navigation paper's.
+        let named = BuildConfig {
+            similarity: "a-contrario".into(),
+            ..pinhole
+        };
+        assert_eq!(named.similarity_name().unwrap(), "a-contrario");
+        assert_eq!(
+            BuildConfig::default().similarity_name().unwrap(),
+            "inlier-ratio"
+        );
+        let bad = BuildConfig {
+            similarity: "nope".into(),
+            ..BuildConfig::default()
+        };
+        let e = bad.pipeline().unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::InvalidParameter);
+        assert!(e.message().contains("auto"), "{}", e.message());
     }
 }

@@ -170,7 +170,7 @@ impl<'s> OnlineBuilder<'s> {
             return Err(Error::invalid(format!(
                 "the similarity {:?} needs sigma_global, which an online build cannot estimate; \
                  set it in the config",
-                config.similarity
+                pipeline.similarity.name()
             )));
         }
         let images = store.images()?;

@@ -20,6 +20,15 @@ pub const DEGENERACY_ITERATIONS: usize = 60;
 /// The degeneracy tests look at most at this many inliers (an evenly spaced subset).
 pub const DEGENERACY_MAX_POINTS: usize = 400;
 
+/// At most `max` of `indices`, evenly spaced (all of them when there are no more than `max`).
+pub(crate) fn evenly_spaced(indices: &[usize], max: usize) -> std::borrow::Cow<'_, [usize]> {
+    let m = indices.len();
+    if m <= max {
+        return std::borrow::Cow::Borrowed(indices);
+    }
+    std::borrow::Cow::Owned((0..max).map(|j| indices[j * m / max]).collect())
+}
+
 /// The rotation `R` that best maps bearings `a[i]` to `b[i]` (`b ≈ R a`) over `indices`, by the
 /// Kabsch/Procrustes SVD. `None` with fewer than 2 indices or a degenerate configuration.
 pub fn fit_rotation(
@@ -140,16 +149,8 @@ pub fn model_explaining_fraction<S: MinimalSolver>(
     seed: u64,
 ) -> Option<S::Model> {
     // A fraction is estimated as well from an evenly spaced subset of a few hundred.
-    let subset: Vec<usize>;
-    let indices = if indices.len() > DEGENERACY_MAX_POINTS {
-        let m = indices.len();
-        subset = (0..DEGENERACY_MAX_POINTS)
-            .map(|j| indices[j * m / DEGENERACY_MAX_POINTS])
-            .collect();
-        &subset[..]
-    } else {
-        indices
-    };
+    let subset = evenly_spaced(indices, DEGENERACY_MAX_POINTS);
+    let indices = &subset[..];
     let n = indices.len();
     let k = S::SAMPLE_SIZE;
     if n < k || n == 0 || !data.has(solver.space()) {

@@ -47,6 +47,7 @@ mod error;
 pub mod mestimator;
 pub mod ransac;
 pub mod sigma;
+pub mod structure;
 pub mod verifier;
 
 pub use error::RobustError;

@@ -135,6 +135,7 @@ mod tests {
             iterations: 1,
             outcome: topomap_traits::Outcome::Verified,
             log10_nfa: None,
+            log10_nfa_off_plane: None,
         };
         assert_eq!(survivors(&v, 1.0, 2.5), 2);
         assert!(!is_edge_under_global_cut(&v, 1.0));

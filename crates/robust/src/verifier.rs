@@ -17,6 +17,7 @@ use crate::{
     degeneracy::{RotationOnly, model_explaining_fraction, on_one_line},
     mestimator::{HuberParams, irls_huber},
     ransac::{RansacParams, adaptive_iterations, check_data, ransac, score_all},
+    structure,
 };
 
 /// Whether a homography between the pixel coordinates describes a plane: always for verifiers on
@@ -317,6 +318,18 @@ impl<S: MinimalSolver> RansacVerifier<S> {
         } else {
             Outcome::Verified
         };
+        let log10_nfa_off_plane = off_plane_significance(
+            log10_nfa,
+            data,
+            (solver.space(), two_view.kind),
+            outcome == Outcome::PureRotation,
+            &r2,
+            &inliers,
+            &indices,
+            t2.sqrt(),
+            (S::SAMPLE_SIZE, S::MAX_MODELS),
+            seed ^ STRUCTURE_SEED_SALT,
+        );
         Ok(Verification {
             model: Some(two_view),
             inliers,
@@ -325,6 +338,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             iterations: out.iterations,
             outcome,
             log10_nfa,
+            log10_nfa_off_plane,
         })
     }
 }
@@ -371,6 +385,19 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             RotationOnly::SAMPLE_SIZE,
             RotationOnly::MAX_MODELS,
         );
+        let indices: Vec<usize> = (0..n).filter(|&i| rot.inliers[i]).collect();
+        let log10_nfa_off_plane = off_plane_significance(
+            log10_nfa,
+            data,
+            (Space::Bearings, ModelKind::Rotation),
+            true,
+            &rot.residuals_sq,
+            &rot.inliers,
+            &indices,
+            rot.threshold_sq.sqrt(),
+            (RotationOnly::SAMPLE_SIZE, RotationOnly::MAX_MODELS),
+            seed ^ STRUCTURE_SEED_SALT,
+        );
         Ok(Verification {
             model: Some(TwoViewModel {
                 kind: ModelKind::Rotation,
@@ -383,6 +410,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             iterations: iterations + rot.iterations,
             outcome: Outcome::PureRotation,
             log10_nfa,
+            log10_nfa_off_plane,
         })
     }
 }
@@ -475,6 +503,54 @@ fn significance(
     ))
 }
 
+/// Salt of the seed of the largest-plane search (its draws independent of RANSAC's).
+const STRUCTURE_SEED_SALT: u64 = 0xD1B5_4A32_D192_ED03;
+
+/// [`structure::log10_nfa_off_plane`] of a model: its inliers' largest structure taken away —
+/// their largest plane within the inlier threshold `threshold` (solver units; converted to
+/// radians for the bearing homography), or for a pure `rotation` their densest cap
+/// ([`structure::largest_cap`]). `(space, kind)` and `(sample size, models per sample)` are the
+/// model's solver's. `None` for a model without a background region, without bearings, or with no
+/// significance of its own to begin with (`log10_nfa` not finite: the test cannot do better).
+#[allow(clippy::too_many_arguments)]
+fn off_plane_significance(
+    log10_nfa: Option<f64>,
+    data: &Correspondences,
+    (space, kind): (Space, ModelKind),
+    rotation: bool,
+    r2: &[f64],
+    inliers: &[bool],
+    indices: &[usize],
+    threshold: f64,
+    (sample_size, models_per_sample): (usize, usize),
+    seed: u64,
+) -> Option<f64> {
+    if !log10_nfa?.is_finite() {
+        return None;
+    }
+    data.bearings()?;
+    let threshold_rad = match space {
+        Space::Bearings => threshold,
+        Space::Pixels => threshold * data.angular_resolution()?,
+    };
+    let plane = if rotation {
+        structure::largest_cap(data, indices, structure::STRUCTURE_CAP_RAD)
+    } else {
+        structure::largest_plane(data, indices, threshold_rad, seed)
+    };
+    let r: Vec<f64> = r2.iter().map(|x| x.sqrt()).collect();
+    structure::log10_nfa_off_plane(
+        data,
+        space,
+        kind,
+        &r,
+        inliers,
+        &plane,
+        sample_size,
+        models_per_sample,
+    )
+}
+
 fn build<S: MinimalSolver>(name: &str, solver: S, params: VerifierParams) -> RansacVerifier<S> {
     // The default parameters are valid by construction (checked in tests).
     RansacVerifier {
@@ -552,6 +628,97 @@ pub fn verifier_by_name(name: &str) -> Result<Box<dyn Verifier>, RobustError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A planar motion of a panoramic camera (bearings, 1.5 px at 0.006 rad / px): the support is
+    /// one poster (a plane), or the poster and points on three other walls. Both verify, with a
+    /// significance of their own; off the largest plane only the room's support is significant.
+    #[test]
+    fn one_poster_is_no_support_off_its_plane_a_room_is() {
+        use nalgebra::{Rotation3, Vector3};
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let r = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.4);
+        let t = Vector3::new(0.9, 0.0, 0.4);
+        let noise = 0.0015;
+        let jitter = |v: Vector3<f64>, rng: &mut rand_chacha::ChaCha8Rng| {
+            (v + Vector3::new(
+                rng.random_range(-noise..noise),
+                rng.random_range(-noise..noise),
+                rng.random_range(-noise..noise),
+            ))
+            .normalize()
+        };
+        let poster = |rng: &mut rand_chacha::ChaCha8Rng| {
+            // The wall z = 3, a poster of 0.8 m × 0.6 m.
+            Vector3::new(
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.3..0.3),
+                3.0,
+            )
+        };
+        let wall = |rng: &mut rand_chacha::ChaCha8Rng| match rng.random_range(0..3) {
+            0 => Vector3::new(
+                -2.5,
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-2.0..2.5),
+            ),
+            1 => Vector3::new(
+                2.5,
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-2.0..2.5),
+            ),
+            _ => Vector3::new(
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-1.0..1.0),
+                -2.5,
+            ),
+        };
+        for room in [false, true] {
+            let mut x: Vec<Vector3<f64>> = (0..30).map(|_| poster(&mut rng)).collect();
+            if room {
+                x.extend((0..30).map(|_| wall(&mut rng)));
+            }
+            let mut a: Vec<Vector3<f64>> = Vec::new();
+            let mut b: Vec<Vector3<f64>> = Vec::new();
+            for p in &x {
+                a.push(jitter(p.normalize(), &mut rng));
+                b.push(jitter((r * p + t).normalize(), &mut rng));
+            }
+            // As many random matches again.
+            for _ in 0..x.len() {
+                let ra = Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-1.0..1.0),
+                );
+                let rb = Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-1.0..1.0),
+                );
+                a.push(ra.normalize());
+                b.push(rb.normalize());
+            }
+            let data = Correspondences::from_bearings(a, b, 0.006).unwrap();
+            let out = planar().verify(&data, 5).unwrap();
+            assert!(
+                out.n_inliers() >= x.len() - 2,
+                "room {room}: {}",
+                out.n_inliers()
+            );
+            let full = out.log10_nfa.unwrap();
+            let off = out.log10_nfa_off_plane.unwrap();
+            assert!(full < -5.0, "room {room}: log10 NFA {full}");
+            if room {
+                assert!(
+                    off < -5.0,
+                    "the room's other walls: off-plane log10 NFA {off}"
+                );
+            } else {
+                assert!(off > 0.0, "one poster: off-plane log10 NFA {off}");
+            }
+        }
+    }
 
     #[test]
     fn an_exact_pure_rotation_is_named_with_its_rotation_not_degenerate() {

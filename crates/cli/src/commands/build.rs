@@ -49,8 +49,10 @@ pub struct BuildArgs {
     /// Image index for the shortlist [default: vocabtree].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::INDEX_NAMES))]
     pub index: Option<String>,
-    /// Similarity measure [default: inlier-ratio].
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_graph::similarity::SIMILARITY_NAMES))]
+    /// Similarity measure; `auto` picks a-contrario-spread for panoramas and inlier-ratio for a
+    /// pinhole camera [default: inlier-ratio].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
+        std::iter::once(topomap_map::config::AUTO_SIMILARITY).chain(topomap_graph::similarity::SIMILARITY_NAMES)))]
     pub similarity: Option<String>,
     /// Shortlist length per image (0: all pairs in a batch build) [default: 12].
     #[arg(long)]
