@@ -244,7 +244,8 @@ pub const STRUCTURE_CAP_RAD: f64 = std::f64::consts::PI / 8.0;
 /// rotation) explains whatever their depth: the most inliers among `indices` whose bearings in A
 /// lie within `radius_rad` of one of them. Empty without bearings.
 ///
-/// Complexity: O(m²) on an evenly spaced subset of `m ≤` [`DEGENERACY_MAX_POINTS`] centres.
+/// Complexity: O(m · |indices|), the centres an evenly spaced subset of `m ≤`
+/// [`DEGENERACY_MAX_POINTS`] of them.
 pub fn largest_cap(data: &Correspondences, indices: &[usize], radius_rad: f64) -> Vec<usize> {
     let Some((a, _)) = data.bearings() else {
         return Vec::new();
@@ -271,24 +272,21 @@ pub fn largest_cap(data: &Correspondences, indices: &[usize], radius_rad: f64) -
 }
 
 /// `log10 NFA` ([`crate::acontrario::log10_nfa`]) of a model's inliers that lie off its largest
-/// planar structure `plane` (indices into `data`): the significance the support keeps when that
-/// structure is taken away. `residuals` are the model's residuals in the solver's units (not
-/// squared; radians on bearings), `inliers` its mask, `space` / `kind` / `sample_size` /
-/// `models_per_sample` the solver's. The tentative matches of the test are those of `data` off
-/// the plane. `None` when the data has no background region.
-#[allow(clippy::too_many_arguments)]
+/// planar structure `plane` (distinct indices into the correspondences): the significance the
+/// support keeps when that structure is taken away. `background` is the model's
+/// ([`Background::from_data`]), `residuals` its residuals in the solver's units (not squared;
+/// radians on bearings), `inliers` its mask (one entry per correspondence), `sample_size` /
+/// `models_per_sample` the solver's. The tentative matches of the test are the correspondences
+/// off the plane; with an empty `plane` this is the model's own significance.
 pub fn log10_nfa_off_plane(
-    data: &Correspondences,
-    space: Space,
-    kind: ModelKind,
+    background: &Background,
     residuals: &[f64],
     inliers: &[bool],
     plane: &[usize],
     sample_size: usize,
     models_per_sample: usize,
-) -> Option<f64> {
-    let background = Background::from_data(data, space, kind)?;
-    let mut keep = vec![true; data.len()];
+) -> f64 {
+    let mut keep = vec![true; inliers.len()];
     for &i in plane {
         if let Some(x) = keep.get_mut(i) {
             *x = false;
@@ -302,13 +300,7 @@ pub fn log10_nfa_off_plane(
         .map(|((r, _), _)| *r)
         .collect();
     let n = keep.iter().filter(|&&k| k).count();
-    Some(log10_nfa(
-        &off,
-        n,
-        sample_size,
-        models_per_sample,
-        &background,
-    ))
+    log10_nfa(&off, n, sample_size, models_per_sample, background)
 }
 
 #[cfg(test)]
@@ -362,19 +354,9 @@ mod tests {
         let all: Vec<usize> = (0..52).collect();
         let plane = largest_plane(&data, &all, 1e-4, 3);
         assert_eq!(plane.len(), 40);
-        let sig = |p: &[usize]| {
-            log10_nfa_off_plane(
-                &data,
-                Space::Bearings,
-                ModelKind::Essential,
-                &residuals,
-                &inliers,
-                p,
-                5,
-                10,
-            )
-            .unwrap()
-        };
+        let background =
+            Background::from_data(&data, Space::Bearings, ModelKind::Essential).unwrap();
+        let sig = |p: &[usize]| log10_nfa_off_plane(&background, &residuals, &inliers, p, 5, 10);
         let (with, without) = (sig(&[]), sig(&plane));
         assert!(without > with, "{without} vs {with}");
         assert!(
@@ -384,17 +366,7 @@ mod tests {
         let only_plane = {
             let mut m = vec![false; 52];
             m[..40].fill(true);
-            log10_nfa_off_plane(
-                &data,
-                Space::Bearings,
-                ModelKind::Essential,
-                &residuals,
-                &m,
-                &plane,
-                5,
-                10,
-            )
-            .unwrap()
+            log10_nfa_off_plane(&background, &residuals, &m, &plane, 5, 10)
         };
         assert_eq!(only_plane, f64::INFINITY);
     }

@@ -13,7 +13,7 @@ use topomap_traits::{
 
 use crate::{
     RobustError,
-    acontrario::{Background, log10_nfa},
+    acontrario::Background,
     degeneracy::{RotationOnly, model_explaining_fraction, on_one_line},
     mestimator::{HuberParams, irls_huber},
     ransac::{RansacParams, adaptive_iterations, check_data, ransac, score_all},
@@ -228,15 +228,6 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             Space::Pixels => 1.0,
             Space::Bearings => 1.0 / data.angular_resolution().unwrap_or(1.0),
         };
-        let log10_nfa = significance(
-            data,
-            solver.space(),
-            two_view.kind,
-            &r2,
-            &inliers,
-            S::SAMPLE_SIZE,
-            S::MAX_MODELS,
-        );
         let residuals = r2.iter().map(|x| x.sqrt() * to_px).collect();
         let calibrated = matches!(
             two_view.kind,
@@ -318,14 +309,12 @@ impl<S: MinimalSolver> RansacVerifier<S> {
         } else {
             Outcome::Verified
         };
-        let log10_nfa_off_plane = off_plane_significance(
-            log10_nfa,
+        let (log10_nfa, log10_nfa_off_plane) = significances(
             data,
             (solver.space(), two_view.kind),
             outcome == Outcome::PureRotation,
             &r2,
             &inliers,
-            &indices,
             t2.sqrt(),
             (S::SAMPLE_SIZE, S::MAX_MODELS),
             seed ^ STRUCTURE_SEED_SALT,
@@ -376,24 +365,12 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             return Ok(Verification::degenerate(n, iterations));
         }
         let to_px = 1.0 / data.angular_resolution().unwrap_or(1.0);
-        let log10_nfa = significance(
-            data,
-            Space::Bearings,
-            ModelKind::Rotation,
-            &rot.residuals_sq,
-            &rot.inliers,
-            RotationOnly::SAMPLE_SIZE,
-            RotationOnly::MAX_MODELS,
-        );
-        let indices: Vec<usize> = (0..n).filter(|&i| rot.inliers[i]).collect();
-        let log10_nfa_off_plane = off_plane_significance(
-            log10_nfa,
+        let (log10_nfa, log10_nfa_off_plane) = significances(
             data,
             (Space::Bearings, ModelKind::Rotation),
             true,
             &rot.residuals_sq,
             &rot.inliers,
-            &indices,
             rot.threshold_sq.sqrt(),
             (RotationOnly::SAMPLE_SIZE, RotationOnly::MAX_MODELS),
             seed ^ STRUCTURE_SEED_SALT,
@@ -476,79 +453,66 @@ const PARALLAX_Z: f64 = 3.09;
 /// Median of the χ² distribution with one degree of freedom.
 const CHI2_1_MEDIAN: f64 = 0.4549;
 
-/// `log10 NFA` of a model with squared residuals `r2` (solver units) and inlier mask `inliers`
-/// ([`acontrario::log10_nfa`]); `None` when the data has no region for the background.
-fn significance(
-    data: &Correspondences,
-    space: Space,
-    kind: ModelKind,
-    r2: &[f64],
-    inliers: &[bool],
-    sample_size: usize,
-    models_per_sample: usize,
-) -> Option<f64> {
-    let background = Background::from_data(data, space, kind)?;
-    let r: Vec<f64> = r2
-        .iter()
-        .zip(inliers)
-        .filter(|(_, in_)| **in_)
-        .map(|(x, _)| x.sqrt())
-        .collect();
-    Some(log10_nfa(
-        &r,
-        data.len(),
-        sample_size,
-        models_per_sample,
-        &background,
-    ))
-}
-
 /// Salt of the seed of the largest-plane search (its draws independent of RANSAC's).
 const STRUCTURE_SEED_SALT: u64 = 0xD1B5_4A32_D192_ED03;
 
-/// [`structure::log10_nfa_off_plane`] of a model: its inliers' largest structure taken away —
-/// their largest plane within the inlier threshold `threshold` (solver units; converted to
-/// radians for the bearing homography), or for a pure `rotation` their densest cap
-/// ([`structure::largest_cap`]). `(space, kind)` and `(sample size, models per sample)` are the
-/// model's solver's. `None` for a model without a background region, without bearings, or with no
-/// significance of its own to begin with (`log10_nfa` not finite: the test cannot do better).
+/// The model's significances, `(log10 NFA, log10 NFA off its largest structure)`, from squared
+/// residuals `r2` (solver units) and inlier mask `inliers`, with one background
+/// ([`Background::from_data`]) for both ([`crate::acontrario::log10_nfa`],
+/// [`structure::log10_nfa_off_plane`]). The structure is the inliers' largest plane within the
+/// inlier `threshold` (solver units; converted to radians for the bearing homography), or for a
+/// pure `rotation` their densest cap ([`structure::largest_cap`]). `(space, kind)` and
+/// `(sample size, models per sample)` are the solver's. Both `None` when the data has no region
+/// for the background; the second also without bearings, or when the model has no significance
+/// of its own to begin with (not finite: the test cannot do better).
 #[allow(clippy::too_many_arguments)]
-fn off_plane_significance(
-    log10_nfa: Option<f64>,
+fn significances(
     data: &Correspondences,
     (space, kind): (Space, ModelKind),
     rotation: bool,
     r2: &[f64],
     inliers: &[bool],
-    indices: &[usize],
     threshold: f64,
     (sample_size, models_per_sample): (usize, usize),
     seed: u64,
-) -> Option<f64> {
-    if !log10_nfa?.is_finite() {
-        return None;
-    }
-    data.bearings()?;
-    let threshold_rad = match space {
-        Space::Bearings => threshold,
-        Space::Pixels => threshold * data.angular_resolution()?,
-    };
-    let plane = if rotation {
-        structure::largest_cap(data, indices, structure::STRUCTURE_CAP_RAD)
-    } else {
-        structure::largest_plane(data, indices, threshold_rad, seed)
+) -> (Option<f64>, Option<f64>) {
+    let Some(background) = Background::from_data(data, space, kind) else {
+        return (None, None);
     };
     let r: Vec<f64> = r2.iter().map(|x| x.sqrt()).collect();
-    structure::log10_nfa_off_plane(
-        data,
-        space,
-        kind,
+    let full = structure::log10_nfa_off_plane(
+        &background,
         &r,
         inliers,
-        &plane,
+        &[],
         sample_size,
         models_per_sample,
-    )
+    );
+    let off = || {
+        if !full.is_finite() {
+            return None;
+        }
+        data.bearings()?;
+        let threshold_rad = match space {
+            Space::Bearings => threshold,
+            Space::Pixels => threshold * data.angular_resolution()?,
+        };
+        let indices: Vec<usize> = (0..inliers.len()).filter(|&i| inliers[i]).collect();
+        let plane = if rotation {
+            structure::largest_cap(data, &indices, structure::STRUCTURE_CAP_RAD)
+        } else {
+            structure::largest_plane(data, &indices, threshold_rad, seed)
+        };
+        Some(structure::log10_nfa_off_plane(
+            &background,
+            &r,
+            inliers,
+            &plane,
+            sample_size,
+            models_per_sample,
+        ))
+    };
+    (Some(full), off())
 }
 
 fn build<S: MinimalSolver>(name: &str, solver: S, params: VerifierParams) -> RansacVerifier<S> {
