@@ -621,6 +621,7 @@ mod tests {
             outcome: topomap_traits::Outcome::Verified,
             log10_nfa: None,
             log10_nfa_off_plane: None,
+            parallax: None,
         };
         let acc = evaluate(Task::FivePoint, &scene, &v);
         assert_eq!((acc.recall, acc.precision), (1.0, 1.0));

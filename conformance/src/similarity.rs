@@ -119,6 +119,7 @@ pub fn verification(inliers: Vec<bool>, residuals: Vec<f64>, outcome: Outcome) -
         model: has_model.then(model),
         log10_nfa: has_model.then(|| fixture_log10_nfa(inliers.len(), k)),
         log10_nfa_off_plane: has_model.then(|| fixture_log10_nfa(inliers.len() - k / 2, k - k / 2)),
+        parallax: None,
         inliers,
         residuals,
         score: k as f64,

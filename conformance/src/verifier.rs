@@ -1690,6 +1690,7 @@ mod tests {
                 outcome,
                 log10_nfa: None,
                 log10_nfa_off_plane: None,
+                parallax: None,
             })
         }
     }
@@ -1865,6 +1866,7 @@ mod tests {
                 outcome: Outcome::Verified,
                 log10_nfa: None,
                 log10_nfa_off_plane: None,
+                parallax: None,
             })
         }
     }

@@ -35,6 +35,12 @@ pub trait Similarity: Send + Sync + std::fmt::Debug {
     fn needs_sigma_global(&self) -> bool {
         false
     }
+    /// Whether the measure reads [`Verification::log10_nfa_off_plane`](crate::Verification::log10_nfa_off_plane),
+    /// the result of the verifier's structure test. Builders run that test (a few hundred
+    /// homography draws per verified pair) only for measures that say so. Default: `false`.
+    fn needs_structure(&self) -> bool {
+        false
+    }
     /// The similarity; 0 means no edge.
     fn similarity(&self, evidence: &PairEvidence<'_>) -> Result<f64>;
     /// Whether some verification of a pair with these counts (`evidence.verification` is ignored)

@@ -350,6 +350,13 @@ pub struct Verification {
     /// inliers. `+∞` when every inlier is on it, `None` when the verifier does not compute it.
     /// See `topomap_robust::structure`.
     pub log10_nfa_off_plane: Option<f64>,
+    /// How well the support determines the translation: the median, over the inliers, of the
+    /// angle between `R a` and `b` (the parallax left once the model's rotation is taken out),
+    /// converted to pixels with the angular resolution. A few pixels mean the inliers behave as
+    /// points at infinity and the translation (its sign above all) rests on little; see
+    /// `topomap_graph::loops`, which lets better-determined links overrule such a pose. `None`
+    /// without a pose or without bearings.
+    pub parallax: Option<f64>,
 }
 
 impl Verification {
@@ -369,6 +376,7 @@ impl Verification {
             outcome: Outcome::Degenerate,
             log10_nfa: None,
             log10_nfa_off_plane: None,
+            parallax: None,
         }
     }
 }

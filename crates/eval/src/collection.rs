@@ -75,6 +75,12 @@ pub fn run_collection(
     let (summary, graph) = build_batch(&mut store, images, config, &quiet)?;
     let build_seconds = t.elapsed().as_secs_f64();
     let g = &graph.graph;
+    eprintln!(
+        "loop constraints: {} posed links judged, {} reversed, {} withdrawn",
+        graph.loops.checked,
+        graph.loops.reversed.len(),
+        graph.loops.withdrawn.len()
+    );
 
     let mut row = Row {
         images: n,

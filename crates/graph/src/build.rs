@@ -49,6 +49,7 @@
 //! assert_eq!(e.inliers, 60);
 //! ```
 
+use crate::loops::{LoopReport, check_poses};
 use nalgebra::{Point2, Unit};
 use petgraph::graph::{NodeIndex, UnGraph};
 use petgraph::visit::EdgeRef;
@@ -224,6 +225,9 @@ pub struct PairEdge {
     pub model: Option<TwoViewModel>,
     /// Index into [`AppearanceGraph::records`] of the pair's record.
     pub record: usize,
+    /// The verification's [`Verification::parallax`] (pixels): how well the support determines
+    /// the translation.
+    pub parallax: Option<f64>,
 }
 
 impl PairEdge {
@@ -260,11 +264,15 @@ pub struct AppearanceGraph {
     pub sigma_global: Option<f64>,
     /// Name of the similarity measure of the edges.
     pub similarity: String,
+    /// The poses the loop constraints of the graph reversed or withdrew ([`crate::loops`]).
+    pub loops: LoopReport,
 }
 
 impl AppearanceGraph {
     /// The same records scored with another measure (σ_global is re-estimated from the records when
-    /// the measure needs it and `sigma_global` is `None`).
+    /// the measure needs it and `sigma_global` is `None`). A measure that
+    /// [needs the structure test](Similarity::needs_structure) links nothing on records verified
+    /// without it (their off-plane significance is `None`).
     ///
     /// Errors: as [`score_pairs`].
     pub fn rescore(
@@ -572,6 +580,10 @@ pub fn evaluate_pair<D: Descriptor>(
 /// inlier residuals of all records ([`topomap_robust::sigma::sigma_global`]); a collection without
 /// any inlier then has no σ_global and no edge under a measure that needs one.
 ///
+/// The poses of the edges are then checked against the graph's triangles
+/// ([`crate::loops::check_poses`]: a weakly determined pose that better-determined links
+/// contradict is reversed or withdrawn); what changed is in [`AppearanceGraph::loops`].
+///
 /// Errors: a record naming an image `≥ n`, or records not strictly sorted by `(a, b)` with `a < b`
 /// ([`ErrorKind::InvalidParameter`]); a non-finite or negative σ_global; similarity errors;
 /// a similarity that is negative or not finite ([`ErrorKind::NonFinite`]).
@@ -653,16 +665,20 @@ pub fn score_pairs(
                     outcome: v.map(|v| v.outcome),
                     model: v.and_then(|v| v.model.clone()),
                     record: k,
+                    parallax: v.and_then(|v| v.parallax),
                 },
             );
         }
     }
-    Ok(AppearanceGraph {
+    let mut out = AppearanceGraph {
         graph,
         records,
         sigma_global: sigma,
         similarity: similarity.name().to_string(),
-    })
+        loops: LoopReport::default(),
+    };
+    out.loops = check_poses(&mut out);
+    Ok(out)
 }
 
 /// Builds the appearance graph of `images` with all candidate pairs (see the module docs).

@@ -11,6 +11,7 @@ pub mod build;
 pub mod cds;
 pub mod cluster;
 pub mod hier;
+pub mod loops;
 pub mod plan;
 pub mod registry;
 pub mod similarity;

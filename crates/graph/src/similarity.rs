@@ -285,6 +285,9 @@ impl Similarity for Significant {
             "a-contrario"
         }
     }
+    fn needs_structure(&self) -> bool {
+        self.require_spread
+    }
     /// Errors: a NaN `max_log10_nfa` ([`ErrorKind::InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter)).
     fn similarity(&self, e: &PairEvidence<'_>) -> Result<f64> {
         if self.max_log10_nfa.is_nan() {
@@ -377,6 +380,7 @@ mod tests {
             // them off their largest plane.
             log10_nfa: Some(-10.0),
             log10_nfa_off_plane: Some(-4.0),
+            parallax: None,
         }
     }
 

@@ -238,14 +238,6 @@ impl Pipeline {
                 )));
             }
         };
-        let verifier: Arc<dyn Verifier> = topomap_robust::verifier_by_name(config.verifier_name()?)
-            .map_err(|e| {
-                invalid(format!(
-                    "{e}; known: {AUTO_VERIFIER:?}, {:?}",
-                    topomap_robust::VERIFIER_NAMES
-                ))
-            })?
-            .into();
         let similarity: Arc<dyn Similarity> = similarity_by_name(config.similarity_name()?)
             .map_err(|e| {
                 invalid(format!(
@@ -254,6 +246,18 @@ impl Pipeline {
                 ))
             })?
             .into();
+        // The structure test only where the similarity reads its result.
+        let verifier: Arc<dyn Verifier> = topomap_robust::verifier_by_name_with(
+            config.verifier_name()?,
+            similarity.needs_structure(),
+        )
+        .map_err(|e| {
+            invalid(format!(
+                "{e}; known: {AUTO_VERIFIER:?}, {:?}",
+                topomap_robust::VERIFIER_NAMES
+            ))
+        })?
+        .into();
         Ok(Pipeline {
             extractor: Arc::new(SiftExtractor::new(SiftParams::default())?),
             matcher,
@@ -293,6 +297,31 @@ impl Pipeline {
 mod tests {
     use super::*;
     use topomap_traits::HasErrorKind;
+
+    #[test]
+    fn the_structure_test_runs_only_for_a_similarity_that_reads_it() {
+        use topomap_conformance::scene::{SceneKind, SceneParams, generate};
+        let s = generate(&SceneParams::new(SceneKind::General, 200, 0.3, 0.5), 5);
+        let off_plane = |similarity: &str| {
+            let config = BuildConfig {
+                camera: "pinhole:fx=500,fy=500,cx=320,cy=240".into(),
+                similarity: similarity.into(),
+                ..BuildConfig::default()
+            };
+            let p = config.pipeline().unwrap();
+            assert_eq!(
+                p.similarity.needs_structure(),
+                similarity == "a-contrario-spread"
+            );
+            let v = p.verifier.verify(&s.correspondences, 1).unwrap();
+            assert_eq!(v.outcome, topomap_traits::Outcome::Verified);
+            assert!(v.log10_nfa.is_some());
+            v.log10_nfa_off_plane
+        };
+        assert!(off_plane("a-contrario-spread").is_some());
+        assert_eq!(off_plane("inlier-ratio"), None);
+        assert_eq!(off_plane("a-contrario"), None);
+    }
 
     #[test]
     fn auto_names_resolve_by_the_camera() {

@@ -56,5 +56,5 @@ pub use ransac::{RansacOutput, RansacParams, ransac};
 pub use sigma::{sigma_global, sigma_mad, survivors};
 pub use verifier::{
     RansacVerifier, ScoreKind, VERIFIER_NAMES, VerifierParams, eight_point, eight_point_essential,
-    five_point, homography, planar, verifier_by_name,
+    five_point, homography, planar, verifier_by_name, verifier_by_name_with,
 };

@@ -136,6 +136,7 @@ mod tests {
             outcome: topomap_traits::Outcome::Verified,
             log10_nfa: None,
             log10_nfa_off_plane: None,
+            parallax: None,
         };
         assert_eq!(survivors(&v, 1.0, 2.5), 2);
         assert!(!is_edge_under_global_cut(&v, 1.0));

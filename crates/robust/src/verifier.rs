@@ -86,6 +86,11 @@ pub struct VerifierParams {
     pub detect_degeneracy: bool,
     /// Fraction of inliers a rotation or homography must explain to name the degeneracy.
     pub degeneracy_fraction: f64,
+    /// Whether to run the structure test behind [`Verification::log10_nfa_off_plane`] (up to
+    /// [`structure::STRUCTURE_ITERATIONS`] homography draws, or the cap search, per verification). On by
+    /// default; the map builders turn it off when their similarity does not read it
+    /// (`Similarity::needs_structure`, [`verifier_by_name_with`]), and the field is then `None`.
+    pub structure: bool,
 }
 
 impl Default for VerifierParams {
@@ -100,6 +105,7 @@ impl Default for VerifierParams {
             min_inliers: MIN_INLIERS,
             detect_degeneracy: true,
             degeneracy_fraction: DEGENERACY_FRACTION,
+            structure: true,
         }
     }
 }
@@ -317,8 +323,12 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             &inliers,
             t2.sqrt(),
             (S::SAMPLE_SIZE, S::MAX_MODELS),
-            seed ^ STRUCTURE_SEED_SALT,
+            self.params.structure.then_some(seed ^ STRUCTURE_SEED_SALT),
         );
+        let parallax = two_view
+            .pose
+            .as_ref()
+            .and_then(|p| median_parallax_px(data, &p.rotation, &indices));
         Ok(Verification {
             model: Some(two_view),
             inliers,
@@ -328,8 +338,35 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             outcome,
             log10_nfa,
             log10_nfa_off_plane,
+            parallax,
         })
     }
+}
+
+/// [`Verification::parallax`]: the median angle between `rotation · a` and `b` over (at most
+/// [`crate::degeneracy::DEGENERACY_MAX_POINTS`] evenly spaced of) `indices`, in pixels of the
+/// angular resolution. `None` without bearings, resolution or indices.
+fn median_parallax_px(
+    data: &Correspondences,
+    rotation: &nalgebra::Rotation3<f64>,
+    indices: &[usize],
+) -> Option<f64> {
+    let (a, b) = data.bearings()?;
+    let resolution = data.angular_resolution()?;
+    if !(resolution > 0.0) {
+        return None;
+    }
+    let subset =
+        crate::degeneracy::evenly_spaced(indices, crate::degeneracy::DEGENERACY_MAX_POINTS);
+    let mut angles: Vec<f64> = subset
+        .iter()
+        .filter_map(|&i| {
+            let (pa, pb) = (a.get(i)?, b.get(i)?);
+            let u = rotation * pa;
+            Some(u.cross(pb).norm().atan2(u.dot(pb)) / resolution)
+        })
+        .collect();
+    crate::sigma::median_in_place(&mut angles)
 }
 
 impl<S: MinimalSolver> RansacVerifier<S> {
@@ -373,7 +410,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             &rot.inliers,
             rot.threshold_sq.sqrt(),
             (RotationOnly::SAMPLE_SIZE, RotationOnly::MAX_MODELS),
-            seed ^ STRUCTURE_SEED_SALT,
+            self.params.structure.then_some(seed ^ STRUCTURE_SEED_SALT),
         );
         Ok(Verification {
             model: Some(TwoViewModel {
@@ -388,6 +425,7 @@ impl<S: MinimalSolver> RansacVerifier<S> {
             outcome: Outcome::PureRotation,
             log10_nfa,
             log10_nfa_off_plane,
+            parallax: None,
         })
     }
 }
@@ -474,7 +512,7 @@ fn significances(
     inliers: &[bool],
     threshold: f64,
     (sample_size, models_per_sample): (usize, usize),
-    seed: u64,
+    seed: Option<u64>,
 ) -> (Option<f64>, Option<f64>) {
     let Some(background) = Background::from_data(data, space, kind) else {
         return (None, None);
@@ -489,6 +527,7 @@ fn significances(
         models_per_sample,
     );
     let off = || {
+        let seed = seed?;
         if !full.is_finite() {
             return None;
         }
@@ -571,6 +610,36 @@ pub fn five_point() -> RansacVerifier<FivePoint> {
     build("five-point", FivePoint, VerifierParams::default())
 }
 
+/// [`verifier_by_name`], with the structure test ([`VerifierParams::structure`]) on or off.
+///
+/// ```
+/// let v = topomap_robust::verifier_by_name_with("planar", false).unwrap();
+/// assert_eq!(v.name(), "planar");
+/// ```
+pub fn verifier_by_name_with(
+    name: &str,
+    structure: bool,
+) -> Result<Box<dyn Verifier>, RobustError> {
+    fn with<S: MinimalSolver + 'static>(
+        mut v: RansacVerifier<S>,
+        structure: bool,
+    ) -> Box<dyn Verifier>
+    where
+        RansacVerifier<S>: Verifier,
+    {
+        v.params.structure = structure;
+        Box::new(v)
+    }
+    Ok(match name {
+        "eight-point" => with(eight_point(), structure),
+        "eight-point-essential" => with(eight_point_essential(), structure),
+        "planar" => with(planar(), structure),
+        "homography" => with(homography(), structure),
+        "five-point" => with(five_point(), structure),
+        other => return Err(RobustError::UnknownVerifier(other.into())),
+    })
+}
+
 /// A verifier by its registry name (see [`VERIFIER_NAMES`]).
 ///
 /// ```
@@ -579,14 +648,7 @@ pub fn five_point() -> RansacVerifier<FivePoint> {
 /// assert!(topomap_robust::verifier_by_name("seven-point").is_err());
 /// ```
 pub fn verifier_by_name(name: &str) -> Result<Box<dyn Verifier>, RobustError> {
-    Ok(match name {
-        "eight-point" => Box::new(eight_point()),
-        "eight-point-essential" => Box::new(eight_point_essential()),
-        "planar" => Box::new(planar()),
-        "homography" => Box::new(homography()),
-        "five-point" => Box::new(five_point()),
-        other => return Err(RobustError::UnknownVerifier(other.into())),
-    })
+    verifier_by_name_with(name, true)
 }
 
 #[cfg(test)]
@@ -684,6 +746,68 @@ mod tests {
         }
     }
 
+    /// The parallax of a verified support is the planted one: the median angle between `R a`
+    /// and `b` over the true correspondences, in pixels of the angular resolution. Near points
+    /// give tens of pixels, far ones a few.
+    #[test]
+    fn the_parallax_of_a_support_is_its_median_angle_once_the_rotation_is_taken_out() {
+        use nalgebra::{Rotation3, Vector3};
+        use rand::{Rng, SeedableRng};
+        let resolution = 0.006;
+        for (near, far) in [(1.5, 4.0), (25.0, 50.0)] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+            let r = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.4);
+            let t = Vector3::new(0.3, 0.0, -0.9);
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let mut planted: Vec<f64> = Vec::new();
+            for i in 0..300 {
+                let dir = Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-1.0..1.0),
+                )
+                .normalize();
+                let x: Vector3<f64> = dir * rng.random_range(near..far);
+                let xb = r * x + t;
+                let (ua, ub) = (x.normalize(), xb.normalize());
+                if i % 10 == 0 {
+                    // Outliers.
+                    a.push(ua);
+                    b.push(Vector3::new(ub.z, ub.x, -ub.y));
+                } else {
+                    let u = r * ua;
+                    planted.push(u.cross(&ub).norm().atan2(u.dot(&ub)) / resolution);
+                    a.push(ua);
+                    b.push(ub);
+                }
+            }
+            planted.sort_by(f64::total_cmp);
+            let want = planted[planted.len() / 2];
+            let data = Correspondences::from_bearings(a, b, resolution).unwrap();
+            let verifiers: [Box<dyn Verifier>; 2] = [Box::new(planar()), Box::new(five_point())];
+            for v in &verifiers {
+                let out = v.verify(&data, 3).unwrap();
+                assert_eq!(
+                    out.outcome,
+                    Outcome::Verified,
+                    "{} at {near}–{far} m",
+                    v.name()
+                );
+                let got = out.parallax.expect("a verified pose has a parallax");
+                assert!(
+                    (got - want).abs() <= 0.05 * want,
+                    "{} at {near}–{far} m: parallax {got:.2} px, planted {want:.2} px",
+                    v.name()
+                );
+            }
+            if near < 2.0 {
+                assert!(want > 20.0, "near points: {want:.1} px");
+            } else {
+                assert!(want < 10.0, "far points: {want:.1} px");
+            }
+        }
+    }
+
     #[test]
     fn an_exact_pure_rotation_is_named_with_its_rotation_not_degenerate() {
         use nalgebra::{Rotation3, Vector3};
@@ -723,6 +847,7 @@ mod tests {
                     let err = (model.matrix - r.matrix()).norm(); // (angle_to is NaN near identity)
                     assert!(err < 1e-9, "{} at {angle}: rotation off by {err}", v.name());
                     assert!(model.pose.is_none());
+                    assert!(out.parallax.is_none(), "no pose, no parallax");
                     assert_eq!(out.n_inliers(), 180, "{} at {angle}", v.name());
                 }
             }
