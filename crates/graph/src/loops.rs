@@ -8,9 +8,10 @@
 //! rotation and a translation along the true axis, and their small left-over parallax (the
 //! remainder of the move after the whole tiles, of either sign) decides the sign of the
 //! translation by cheirality: the heading comes out reversed (≈ π off), with hundreds of inliers
-//! and a significance no threshold separates from a true link. A lattice symmetric under a half
-//! turn can also give the rotation off by π. The fidelity harness found both on the generated
-//! buildings (benches/README.md, "Loop constraints").
+//! and a significance no threshold separates from a true link. A scene symmetric under a half
+//! turn (a tiled corridor with the same doors on both sides) can also give the rotation off by π.
+//! The fidelity harness found both on the generated buildings (benches/README.md, "Heading
+//! reversals").
 //!
 //! The graph holds what two views cannot: the other images. For a triangle of posed edges
 //! `(a, b, c)`, the rotations must compose (`R_ab ≈ R_cb R_ac`), and the direction from `a` to `b`
@@ -27,7 +28,9 @@
 //! parallax of the support ([`Verification::parallax`](topomap_traits::Verification::parallax)):
 //! the tile-shifted matches behave as points at infinity (a few pixels once the rotation is
 //! taken out), true near points do not. So a link is judged only by triangles whose other two
-//! legs are better determined than it is.
+//! legs are better determined than it is. What no loop can see is a mirror image that is
+//! consistent in every triangle (links across a symmetric corridor all off by the same half turn:
+//! two of them compose to the truth).
 //!
 //! The rule ([`check_poses`]), for every posed edge, over the triangles whose other two edges are
 //! posed and have more than [`LOOP_PARALLAX_RATIO`] times its parallax, all read from the poses
