@@ -51,7 +51,7 @@ pub use graph::{
 pub use nav::{Motion, NavStatus, NavStep, Navigator, wrap_angle};
 pub use two_view::{
     BearingPairs, Correspondences, MinimalSolver, ModelKind, Outcome, PixelPairs, RelativePose,
-    Space, TwoViewModel, Verification, Verifier,
+    Space, TwoViewModel, Verification, Verifier, angle_between,
 };
 
 #[cfg(test)]

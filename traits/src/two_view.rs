@@ -261,12 +261,24 @@ impl RelativePose {
         2.0 * (d / (2.0 * std::f64::consts::SQRT_2)).min(1.0).asin()
     }
 
-    /// Angle between the two translation directions, radians (accurate for tiny angles:
-    /// `atan2(|a × b|, a · b)`).
+    /// Angle between the two translation directions, radians ([`angle_between`]).
     pub fn translation_error(&self, other: &RelativePose) -> f64 {
-        let (a, b) = (self.translation.as_ref(), other.translation.as_ref());
-        a.cross(b).norm().atan2(a.dot(b))
+        angle_between(self.translation.as_ref(), other.translation.as_ref())
     }
+}
+
+/// The angle between two vectors, radians in `[0, π]`, accurate also for tiny angles (unlike the
+/// arc cosine): `atan2(|a × b|, a · b)`. 0 when either vector is zero.
+///
+/// ```
+/// use nalgebra::Vector3;
+/// let a = Vector3::new(1.0, 0.0, 0.0);
+/// let b = Vector3::new(1.0, 1e-9, 0.0);
+/// assert!((topomap_traits::angle_between(&a, &b) - 1e-9).abs() < 1e-20);
+/// assert!((topomap_traits::angle_between(&a, &-a) - std::f64::consts::PI).abs() < 1e-15);
+/// ```
+pub fn angle_between(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b))
 }
 
 /// Which kind of model a verifier estimated.

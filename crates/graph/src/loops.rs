@@ -49,7 +49,7 @@
 
 use petgraph::graph::{EdgeIndex, NodeIndex};
 use petgraph::visit::EdgeRef;
-use topomap_traits::{Outcome, RelativePose};
+use topomap_traits::{Outcome, RelativePose, angle_between as angle};
 
 use crate::build::{AppearanceGraph, invert_pose};
 
@@ -104,10 +104,6 @@ fn pose_from(g: &AppearanceGraph, e: EdgeIndex, from: NodeIndex) -> Option<Relat
     } else {
         invert_pose(&p)
     })
-}
-
-fn angle(a: &nalgebra::Vector3<f64>, b: &nalgebra::Vector3<f64>) -> f64 {
-    a.cross(b).norm().atan2(a.dot(b))
 }
 
 /// The votes of edge `(a, b)`'s triangles: `(rotation closes, rotation fails, for, against)`.

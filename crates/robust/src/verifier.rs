@@ -362,8 +362,7 @@ fn median_parallax_px(
         .iter()
         .filter_map(|&i| {
             let (pa, pb) = (a.get(i)?, b.get(i)?);
-            let u = rotation * pa;
-            Some(u.cross(pb).norm().atan2(u.dot(pb)) / resolution)
+            Some(topomap_traits::angle_between(&(rotation * pa), pb) / resolution)
         })
         .collect();
     crate::sigma::median_in_place(&mut angles)
@@ -501,7 +500,8 @@ const STRUCTURE_SEED_SALT: u64 = 0xD1B5_4A32_D192_ED03;
 /// inlier `threshold` (solver units; converted to radians for the bearing homography), or for a
 /// pure `rotation` their densest cap ([`structure::largest_cap`]). `(space, kind)` and
 /// `(sample size, models per sample)` are the solver's. Both `None` when the data has no region
-/// for the background; the second also without bearings, or when the model has no significance
+/// for the background; the second also without bearings, without a `structure_seed` (the
+/// structure test is off, [`VerifierParams::structure`]), or when the model has no significance
 /// of its own to begin with (not finite: the test cannot do better).
 #[allow(clippy::too_many_arguments)]
 fn significances(
@@ -512,7 +512,7 @@ fn significances(
     inliers: &[bool],
     threshold: f64,
     (sample_size, models_per_sample): (usize, usize),
-    seed: Option<u64>,
+    structure_seed: Option<u64>,
 ) -> (Option<f64>, Option<f64>) {
     let Some(background) = Background::from_data(data, space, kind) else {
         return (None, None);
@@ -527,7 +527,7 @@ fn significances(
         models_per_sample,
     );
     let off = || {
-        let seed = seed?;
+        let seed = structure_seed?;
         if !full.is_finite() {
             return None;
         }
@@ -775,8 +775,7 @@ mod tests {
                     a.push(ua);
                     b.push(Vector3::new(ub.z, ub.x, -ub.y));
                 } else {
-                    let u = r * ua;
-                    planted.push(u.cross(&ub).norm().atan2(u.dot(&ub)) / resolution);
+                    planted.push(topomap_traits::angle_between(&(r * ua), &ub) / resolution);
                     a.push(ua);
                     b.push(ub);
                 }
