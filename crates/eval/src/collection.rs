@@ -158,35 +158,18 @@ pub fn run_collection(
     row.components = Some(components(n, &edges));
 
     // Poses and headings of the edges.
-    let mut heading_errors = Vec::new();
-    let mut failures = Count::default();
-    for e in g.edge_references() {
-        let (a, b) = (e.source().index(), e.target().index());
-        let (a, b) = (a.min(b), a.max(b));
+    let links = g.edge_references().map(|e| {
         let w = e.weight();
-        let Some((truth_pose, distance)) = (truth.relative)(a, b) else {
-            continue;
-        };
         let pose = w.pose().filter(|_| w.outcome == Some(Outcome::Verified));
-        if let Some(p) = pose {
-            heading_errors.push(wrap_angle(p.ground_heading() - truth_pose.ground_heading()).abs());
-        }
-        if distance >= MIN_POSE_BASELINE {
-            failures.total += 1;
-            if pose.is_none_or(|p| pose_is_wrong(&p, &truth_pose)) {
-                failures.hits += 1;
-            }
-        }
-    }
-    row.posed_edges = heading_errors.len();
-    row.heading_gross = Some(
-        heading_errors
-            .iter()
-            .filter(|&&e| e > GROSS_HEADING_ERROR)
-            .count(),
-    );
-    row.heading_median = topomap_robust::sigma::median_in_place(&mut heading_errors);
-    row.edge_pose_failures = Some(failures);
+        let (a, b) = (e.source().index(), e.target().index());
+        // A pair edge's pose is from the lower index to the higher.
+        (a.min(b), a.max(b), pose)
+    });
+    let pm = pose_measures(links, &truth.relative);
+    row.posed_edges = pm.posed;
+    row.heading_gross = Some(pm.heading_gross);
+    row.heading_median = pm.heading_median;
+    row.edge_pose_failures = Some(pm.failures);
 
     // Clusters against rooms, leave-one-out.
     let sim: UnGraph<u32, f64> = graph.similarity_graph();
@@ -226,6 +209,54 @@ pub fn run_collection(
         total: c.total,
     });
     Ok(CollectionRun { row, graph })
+}
+
+/// What the poses of a map's links are worth against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PoseMeasures {
+    /// Links with a pose.
+    pub posed: usize,
+    /// Posed links whose heading is off by more than
+    /// [`GROSS_HEADING_ERROR`](topomap_map::evaluate::GROSS_HEADING_ERROR).
+    pub heading_gross: usize,
+    /// Median heading error of the posed links, radians.
+    pub heading_median: Option<f64>,
+    /// Links with a true baseline of at least [`MIN_POSE_BASELINE`] without a pose or with a
+    /// wrong one ([`pose_is_wrong`]).
+    pub failures: Count,
+}
+
+/// Measures `links` (image `a`, image `b`, the link's pose from `a`'s camera to `b`'s when it
+/// has a usable one) against the truth. Links without truth are left out.
+pub fn pose_measures(
+    links: impl Iterator<Item = (usize, usize, Option<RelativePose>)>,
+    relative: &RelativeTruth<'_>,
+) -> PoseMeasures {
+    let mut heading_errors = Vec::new();
+    let mut failures = Count::default();
+    for (a, b, pose) in links {
+        let Some((truth_pose, distance)) = relative(a, b) else {
+            continue;
+        };
+        if let Some(p) = pose {
+            heading_errors.push(wrap_angle(p.ground_heading() - truth_pose.ground_heading()).abs());
+        }
+        if distance >= MIN_POSE_BASELINE {
+            failures.total += 1;
+            if pose.is_none_or(|p| pose_is_wrong(&p, &truth_pose)) {
+                failures.hits += 1;
+            }
+        }
+    }
+    PoseMeasures {
+        posed: heading_errors.len(),
+        heading_gross: heading_errors
+            .iter()
+            .filter(|&&e| e > GROSS_HEADING_ERROR)
+            .count(),
+        heading_median: topomap_robust::sigma::median_in_place(&mut heading_errors),
+        failures,
+    }
 }
 
 /// Number of connected components of the graph on `n` nodes with `edges`.

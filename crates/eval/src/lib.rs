@@ -21,6 +21,7 @@
 
 pub mod anchor;
 pub mod collection;
+pub mod online;
 pub mod real;
 pub mod row;
 pub mod unrelated;

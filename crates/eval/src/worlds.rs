@@ -134,6 +134,183 @@ impl WorldSpec {
     }
 }
 
+/// A world ready to be rendered: its building, the rooms that look alike, the two capture
+/// sessions and the camera.
+pub struct WorldScene {
+    /// The floor plan.
+    pub plan: FloorPlan,
+    /// Pairs of room indices that hang the same posters.
+    pub look_alike: Vec<(u32, u32)>,
+    /// The two capture sessions (people, lighting).
+    pub sessions: [Scene; 2],
+    /// The row name.
+    pub name: String,
+    /// The rendered world.
+    pub world: World,
+    /// The camera.
+    pub camera: AnyCamera,
+    /// The camera's spec text.
+    pub spec_text: String,
+}
+
+impl WorldScene {
+    /// Generates (or loads) `spec`'s building and camera.
+    ///
+    /// Errors: world generation and camera construction.
+    pub fn new(spec: &WorldSpec) -> Result<WorldScene> {
+        let (plan, look_alike, sessions, name) = match spec.source {
+            WorldSource::Office => (
+                FloorPlan::office(),
+                vec![(1u32, 6u32)],
+                [Scene::default(), Scene::default()],
+                "office (demo)".to_string(),
+            ),
+            WorldSource::Generated(seed) => {
+                let g = generate(seed, &GenParams::default())?;
+                let alike = g
+                    .look_alike
+                    .iter()
+                    .map(|&(a, b)| (a as u32, b as u32))
+                    .collect();
+                (g.plan, alike, g.sessions, spec.name())
+            }
+        };
+        let world = World::new(&plan, &WorldParams::default())?;
+        let (camera, spec_text) = spec.camera.camera()?;
+        Ok(WorldScene {
+            plan,
+            look_alike,
+            sessions,
+            name,
+            world,
+            camera,
+            spec_text,
+        })
+    }
+
+    /// Keeps the poses (with their room) farther than 0.35 m from the people of their session
+    /// (session `i % 2` for the `i`-th pose, or session 0 for all when `one_session`).
+    pub fn free_poses(
+        &self,
+        poses: Vec<(Pose2, usize)>,
+        one_session: bool,
+    ) -> Vec<(Pose2, usize, usize)> {
+        poses
+            .into_iter()
+            .enumerate()
+            .map(|(i, (p, r))| (p, r, if one_session { 0 } else { i % 2 }))
+            .filter(|(p, _, s)| {
+                self.sessions[*s]
+                    .people
+                    .iter()
+                    .all(|q| (q.position[0] - p.x).hypot(q.position[1] - p.y) > q.radius + 0.35)
+            })
+            .collect()
+    }
+
+    /// Renders `poses` (pose, room, session) with ground truth: the images, named `v0000.png`, …,
+    /// and the surface patches each one sees.
+    ///
+    /// Errors: rendering.
+    pub fn render(
+        &self,
+        poses: &[(Pose2, usize, usize)],
+    ) -> Result<(Vec<(String, topomap_traits::GrayImage)>, Vec<PatchSet>)> {
+        let render = RenderParams {
+            ground_truth: true,
+            ..RenderParams::default()
+        };
+        let cam: &dyn CameraModel = self.camera.as_dyn();
+        let rendered: Vec<(String, topomap_traits::GrayImage, PatchSet)> = poses
+            .par_iter()
+            .enumerate()
+            .map(|(i, (p, _, s))| {
+                let view = self.world.render(p, cam, &self.sessions[*s], &render)?;
+                let patches = PatchSet::from_view(&view, DEFAULT_CELL, 2)?;
+                Ok((format!("v{i:04}.png"), view.image, patches))
+            })
+            .collect::<Result<_>>()?;
+        let mut patches = Vec::with_capacity(rendered.len());
+        let mut images = Vec::with_capacity(rendered.len());
+        for (name, image, p) in rendered {
+            images.push((name, image));
+            patches.push(p);
+        }
+        Ok((images, patches))
+    }
+
+    /// The truth of rendered `poses` (pose, room, session) whose views see `patches`; the
+    /// covisibility of every pair is computed here, once.
+    pub fn truth(
+        &self,
+        poses: &[(Pose2, usize, usize)],
+        patches: &[PatchSet],
+    ) -> CollectionTruth<'static> {
+        let n = patches.len();
+        let shared: Vec<Vec<u32>> = (0..n)
+            .into_par_iter()
+            .map(|a| {
+                (a + 1..n)
+                    .map(|b| patches[a].shared(&patches[b], 1) as u32)
+                    .collect()
+            })
+            .collect();
+        let pose_list: Vec<Pose2> = poses.iter().map(|p| p.0).collect();
+        CollectionTruth {
+            poses: poses
+                .iter()
+                .map(|(p, r, _)| {
+                    Some(TruthPose {
+                        x: p.x,
+                        y: p.y,
+                        theta: p.theta,
+                        room: self.plan.rooms.get(*r).map(|r| r.name.clone()),
+                    })
+                })
+                .collect(),
+            rooms: poses.iter().map(|p| Some(p.1 as u32)).collect(),
+            look_alike: self.look_alike.clone(),
+            covisible: Some(Box::new(move |a: usize, b: usize| {
+                let (a, b) = (a.min(b), a.max(b));
+                if a == b {
+                    return usize::MAX;
+                }
+                shared
+                    .get(a)
+                    .and_then(|r| r.get(b - a - 1))
+                    .map_or(0, |&s| s as usize)
+            })),
+            relative: Box::new(move |a: usize, b: usize| {
+                let (pa, pb) = (pose_list.get(a)?, pose_list.get(b)?);
+                Some((pa.relative_pose_to(pb)?, pa.distance(pb)))
+            }),
+        }
+    }
+}
+
+/// Extracts the features of rendered images with `pipeline`; a rendered image without features
+/// is an error (a world the harness cannot measure).
+///
+/// Errors: [`ErrorKind::Degenerate`] naming the image.
+pub fn extract_rendered(
+    name: &str,
+    images: Vec<(String, topomap_traits::GrayImage)>,
+    spec_text: &str,
+    pipeline: &Pipeline,
+) -> Result<Vec<Extracted>> {
+    let (extracted, skipped) = extract_gray(images, spec_text, pipeline, &Progress::new(true));
+    if let Some(s) = skipped.first() {
+        return Err(Error::new(
+            ErrorKind::Degenerate,
+            format!(
+                "{name}: rendered image {} gave no features: {}",
+                s.name, s.reason
+            ),
+        ));
+    }
+    Ok(extracted)
+}
+
 /// A world's run: its map's row, and a few of its images (for the unrelated pairs).
 pub struct WorldRun {
     /// Row and graph.
@@ -148,136 +325,39 @@ pub struct WorldRun {
 /// Errors: world generation, rendering, extraction (a rendered image without features) and the
 /// errors of [`run_collection`].
 pub fn run_world(spec: &WorldSpec, config: &BuildConfig) -> Result<WorldRun> {
-    let (plan, look_alike, sessions, name) = match spec.source {
-        WorldSource::Office => {
-            let plan = FloorPlan::office();
-            (
-                plan,
-                vec![(1u32, 6u32)],
-                [Scene::default(), Scene::default()],
-                "office (demo)".to_string(),
-            )
-        }
-        WorldSource::Generated(seed) => {
-            let g = generate(seed, &GenParams::default())?;
-            let alike = g
-                .look_alike
-                .iter()
-                .map(|&(a, b)| (a as u32, b as u32))
-                .collect();
-            (g.plan, alike, g.sessions, spec.name())
-        }
-    };
-    let world = World::new(&plan, &WorldParams::default())?;
-    let (camera, spec_text) = spec.camera.camera()?;
+    let scene = WorldScene::new(spec)?;
+    let plan = &scene.plan;
     let area: f64 = plan.rooms.iter().map(|r| r.area()).sum();
     let poses: Vec<(Pose2, usize)> = match spec.camera {
         CameraKind::Pinhole => {
             let n = ((area / 1.2) as usize).clamp(100, 240);
-            let tour = tour_poses(&plan, n, 0.4, 0.35, spec.seed)?;
+            let tour = tour_poses(plan, n, 0.4, 0.35, spec.seed)?;
             tour.iter()
                 .map(|&p| (p, plan.room_at(p.position()).unwrap_or(0)))
                 .collect()
         }
         _ => {
             let spacing = (area / 220.0).sqrt().max(1.0);
-            survey_poses(&plan, spacing, 0.4, Some(spec.seed))?
+            survey_poses(plan, spacing, 0.4, Some(spec.seed))?
                 .into_iter()
                 .map(|p| (p.pose, p.room))
                 .collect()
         }
     };
     // Session of each pose alternates; poses too close to that session's people are dropped.
-    let poses: Vec<(Pose2, usize, usize)> = poses
-        .into_iter()
-        .enumerate()
-        .map(|(i, (p, r))| (p, r, i % 2))
-        .filter(|(p, _, s)| {
-            sessions[*s]
-                .people
-                .iter()
-                .all(|q| (q.position[0] - p.x).hypot(q.position[1] - p.y) > q.radius + 0.35)
-        })
-        .collect();
-    let render = RenderParams {
-        ground_truth: true,
-        ..RenderParams::default()
-    };
-    let cam: &dyn CameraModel = camera.as_dyn();
-    let rendered: Vec<(String, topomap_traits::GrayImage, PatchSet)> = poses
-        .iter()
-        .enumerate()
-        .map(|(i, (p, _, s))| {
-            let view = world.render(p, cam, &sessions[*s], &render)?;
-            let patches = PatchSet::from_view(&view, DEFAULT_CELL, 2)?;
-            Ok((format!("v{i:04}.png"), view.image, patches))
-        })
-        .collect::<Result<_>>()?;
-    let mut patches = Vec::with_capacity(rendered.len());
-    let mut images = Vec::with_capacity(rendered.len());
-    for (name, image, p) in rendered {
-        images.push((name, image));
-        patches.push(p);
-    }
+    let poses = scene.free_poses(poses, false);
+    let (images, patches) = scene.render(&poses)?;
     let config = BuildConfig {
-        camera: spec_text.clone(),
+        camera: scene.spec_text.clone(),
         seed: spec.seed,
         ..config.clone()
     };
     let pipeline = Pipeline::new(&config)?;
-    let (extracted, skipped) = extract_gray(images, &spec_text, &pipeline, &Progress::new(true));
-    if let Some(s) = skipped.first() {
-        return Err(Error::new(
-            ErrorKind::Degenerate,
-            format!(
-                "{name}: rendered image {} gave no features: {}",
-                s.name, s.reason
-            ),
-        ));
-    }
+    let extracted = extract_rendered(&scene.name, images, &scene.spec_text, &pipeline)?;
     let samples: Vec<Extracted> = extracted.iter().step_by(8).cloned().collect();
-    // Covisibility of every pair, computed once (symmetric, row-major upper triangle).
-    let n = patches.len();
-    let shared: Vec<Vec<u32>> = (0..n)
-        .into_par_iter()
-        .map(|a| {
-            (a + 1..n)
-                .map(|b| patches[a].shared(&patches[b], 1) as u32)
-                .collect()
-        })
-        .collect();
-    let pose_list: Vec<Pose2> = poses.iter().map(|p| p.0).collect();
-    let truth = CollectionTruth {
-        poses: poses
-            .iter()
-            .map(|(p, r, _)| {
-                Some(TruthPose {
-                    x: p.x,
-                    y: p.y,
-                    theta: p.theta,
-                    room: plan.rooms.get(*r).map(|r| r.name.clone()),
-                })
-            })
-            .collect(),
-        rooms: poses.iter().map(|p| Some(p.1 as u32)).collect(),
-        look_alike,
-        covisible: Some(Box::new(move |a: usize, b: usize| {
-            let (a, b) = (a.min(b), a.max(b));
-            if a == b {
-                return usize::MAX;
-            }
-            shared
-                .get(a)
-                .and_then(|r| r.get(b - a - 1))
-                .map_or(0, |&s| s as usize)
-        })),
-        relative: Box::new(move |a: usize, b: usize| {
-            let (pa, pb) = (pose_list.get(a)?, pose_list.get(b)?);
-            Some((pa.relative_pose_to(pb)?, pa.distance(pb)))
-        }),
-    };
+    let truth = scene.truth(&poses, &patches);
     let mut run = run_collection(extracted, &config, &truth)?;
-    run.row.name = name;
+    run.row.name = scene.name.clone();
     run.row.camera = spec.camera.name().to_string();
     Ok(WorldRun { run, samples })
 }

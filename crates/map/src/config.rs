@@ -63,10 +63,12 @@ pub struct BuildConfig {
     /// σ_global of the map in pixels (estimated in batch builds when the measure needs it).
     pub sigma_global: Option<f64>,
     /// Online builds only: a frame **matches** a map node when its similarity to it is at least
-    /// this (in the units of the similarity measure). `None`: any `S > 0`, the image-collections
-    /// paper's rule (a verified link is a match), which keeps a densely sampled sequence to a few
-    /// nodes; a threshold makes the map denser (a frame that only weakly sees the map becomes a
-    /// node). Must be finite and positive.
+    /// this (in the units of the similarity measure). `None`: at least
+    /// [`MATCH_FRACTION`](crate::online::MATCH_FRACTION) of the frame's similarity to the
+    /// previous frame of the sequence (a relative rule, see [`crate::online`]). A tiny value
+    /// (`1e-9`) gives the image-collections paper's rule (any verified link is a match), which
+    /// keeps a sequence to about a node per room; a large one makes the map denser. Must be
+    /// finite and positive.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub match_similarity: Option<f64>,
 }

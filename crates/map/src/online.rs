@@ -1,20 +1,38 @@
-//! The image-collections paper's online builder: per frame, query the index, verify the top
-//! candidates, link on a match (loop closure) or add the frame as a new node.
+//! The online builder: per frame, query the index, verify the top candidates, and either let
+//! the frame stand on a node it sees well (a match, possibly a loop closure) or add it as a new
+//! node linked to every node it was verified with.
 //!
-//! Method (the image-collections paper): for each new frame, the index proposes the top
-//! `config.candidates` map images (all images for 0); each is matched and verified (in parallel;
-//! the map image is image `a` of [`evaluate_pair`](topomap_graph::build::evaluate_pair), the frame image `b` under the id it would get,
-//! seed [`pair_seed`]`(config.seed, node, id)`), and scored with the map's similarity. The best
-//! `S > 0` (ties to the lower id) is a **match** (with [`BuildConfig::match_similarity`] set, the
-//! best `S ≥` that threshold): only a link from the previous frame's node to
-//! the matched node is stored (its own verification gives `S` and the pose; `S = 0` makes it an
-//! [`EdgeKind::Sequence`] link; nothing is stored when the previous node is the matched one) —
-//! a loop closure — and the matched node becomes the current node. Otherwise the frame is
-//! **added** as a new node together with its link to the previous node, in the same
-//! transaction ([`MapStore::add_image`]). The index is updated in memory after each commit.
+//! Method (after the image-collections paper's online builder, with a keyframe rule): for each
+//! new frame, the index proposes the top `config.candidates` map images (all images for 0); each
+//! is matched and verified (in parallel; the map image is image `a` of
+//! [`evaluate_pair`](topomap_graph::build::evaluate_pair), the frame image `b` under the id it
+//! would get, seed [`pair_seed`]`(config.seed, node, id)`), and scored with the map's similarity.
+//!
+//! **A match is a strong link.** The frame is also verified against the previous frame of the
+//! sequence (kept in memory, not stored), whose similarity `S_prev` says how much two views a
+//! step apart share here, with this camera and these features. A node `m` is a **match** when
+//! `S(frame, m) > 0` and `S(frame, m) ≥` [`MATCH_FRACTION`]` · S_prev`: the frame sees at least
+//! half of what a neighbouring view would. The best such node (ties to the lower id) is the
+//! match; with [`BuildConfig::match_similarity`] set, `S ≥` that threshold instead. The rule is
+//! relative, so it means the same for 200 or 10 000 features per image, for pinhole and
+//! panoramic cameras, and for the inlier ratio and the a-contrario measures, whose `S` is the
+//! same ratio. (The paper's rule, any verified link is a match, leaves a node per room linked
+//! only by unverified sequence links once weak links verify: measured in benches/README.md.)
+//! Without a previous frame (the first frame, or the first after a resume) or with
+//! `S_prev = 0` (a gap in the sequence) any `S > 0` is a match.
+//!
+//! On a match only a link from the previous frame's node to the matched node is stored (its own
+//! verification gives `S` and the pose; `S = 0` makes it an [`EdgeKind::Sequence`] link; nothing
+//! is stored when the previous node is the matched one, or the link exists) — a loop closure —
+//! and the matched node becomes the current node. Otherwise the frame is **added** as a new node
+//! together with its links, in the same transaction ([`MapStore::add_image`]): to the previous
+//! node (as verified; a sequence link when `S = 0`) and to every other node verified with
+//! `S > 0`. Because the frame is added while its link to the current node is still there (only
+//! weaker than half), consecutive nodes are linked by verified pair links with poses. The index
+//! is updated in memory after each commit.
 //!
 //! Crash safety: every frame is one store call, so a killed process loses at most the frame in
-//! flight. A resumed build (an existing online map) starts without a previous node.
+//! flight. A resumed build (an existing online map) starts without a previous node or frame.
 
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -31,15 +49,23 @@ use crate::index::{fill, prepare_index};
 use crate::map::{camera_for, cameras_of};
 use crate::store::{EdgeKind, EdgeRecord, MapStore, NewImage, NodeId};
 
+/// A node is a match for a frame when the frame's similarity to it is at least this fraction of
+/// the frame's similarity to the previous frame of the sequence (see the module docs). Chosen on
+/// the online table of the fidelity harness (benches/README.md).
+pub const MATCH_FRACTION: f64 = 0.5;
+
 /// What happened to one frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum FrameOutcome {
-    /// The frame became node `id`, linked to the previous frame's node (if any).
+    /// The frame became node `id`, linked to the previous frame's node (if any) and to the
+    /// other nodes it was verified with.
     Added {
         /// The new node.
         id: NodeId,
         /// The previous frame's node it was linked to.
         linked_to: Option<NodeId>,
+        /// The other nodes it was linked to (verified, `S > 0`), ascending.
+        also_linked_to: Vec<NodeId>,
     },
     /// The frame matched node `node` (similarity `similarity`); only a link from the previous
     /// frame's node to `node` was added (a loop closure), and `node` is now the current node.
@@ -63,6 +89,8 @@ pub struct OnlineBuilder<'s> {
     cameras: Vec<AnyCamera>,
     edges: HashSet<(NodeId, NodeId)>,
     prev: Option<NodeId>,
+    /// The previous frame of the sequence (features and camera), the reference of a match.
+    last_frame: Option<(FeatureSet, AnyCamera)>,
     pairs_verified: usize,
 }
 
@@ -85,7 +113,11 @@ struct Ctx<'a> {
     cameras: &'a [AnyCamera],
 }
 
+/// Mixed into the seed of a frame's verification against the previous frame.
+const PREVIOUS_FRAME_SEED: u64 = 0x7072_6576_6672_616d;
+
 /// One verified pair of the online builder.
+#[derive(Clone)]
 struct Scored {
     record: PairRecord,
     similarity: f64,
@@ -129,7 +161,7 @@ impl<'s> OnlineBuilder<'s> {
     /// let mut builder = OnlineBuilder::new(&mut store, &config, &training)?;
     /// let outcomes: Vec<FrameOutcome> =
     ///     frames.iter().map(|f| builder.push(f)).collect::<Result<_, _>>()?;
-    /// assert_eq!(outcomes[0], FrameOutcome::Added { id: 0, linked_to: None });
+    /// assert_eq!(outcomes[0], FrameOutcome::Added { id: 0, linked_to: None, also_linked_to: vec![] });
     /// // The next frame sees the same place: it matches node 0 and adds nothing.
     /// assert!(matches!(outcomes[1], FrameOutcome::Matched { node: 0, .. }));
     /// drop(builder);
@@ -202,6 +234,7 @@ impl<'s> OnlineBuilder<'s> {
             cameras,
             edges,
             prev: None,
+            last_frame: None,
             pairs_verified: 0,
         })
     }
@@ -248,11 +281,13 @@ impl<'s> OnlineBuilder<'s> {
         };
         if new_id == 0 {
             let id = self.store.add_image(&new, &[])?;
-            self.commit_image(id, frame, camera)?;
+            self.commit_image(id, frame, camera.clone())?;
             self.prev = Some(id);
+            self.last_frame = Some((frame.features.clone(), camera));
             return Ok(FrameOutcome::Added {
                 id,
                 linked_to: None,
+                also_linked_to: Vec::new(),
             });
         }
         let k = if self.config.candidates == 0 {
@@ -275,7 +310,27 @@ impl<'s> OnlineBuilder<'s> {
             .collect();
         let scored = scored.into_iter().collect::<Result<Vec<_>>>()?;
         self.pairs_verified += scored.len();
-        let threshold = self.config.match_similarity;
+        // The reference: how much this frame shares with the previous frame of the sequence.
+        let reference = match &self.last_frame {
+            Some((f, c)) if self.config.match_similarity.is_none() => {
+                self.pairs_verified += 1;
+                let last = ImageInput::with_camera(f, c.as_dyn());
+                let (_, s) = self.pipeline.score_pair(
+                    (new_id as usize, &last),
+                    (new_id as usize, &frame_input),
+                    &self.config.match_params(),
+                    self.config.sigma_global,
+                    pair_seed(self.config.seed ^ PREVIOUS_FRAME_SEED, new_id as usize, 0),
+                )?;
+                Some(s)
+            }
+            _ => None,
+        };
+        let threshold = match (self.config.match_similarity, reference) {
+            (Some(t), _) => Some(t),
+            (None, Some(r)) if r > 0.0 => Some(MATCH_FRACTION * r),
+            _ => None,
+        };
         let best = scored
             .iter()
             .filter(|(_, s)| s.similarity > 0.0 && threshold.is_none_or(|t| s.similarity >= t))
@@ -297,6 +352,7 @@ impl<'s> OnlineBuilder<'s> {
                 _ => None,
             };
             self.prev = Some(matched);
+            self.last_frame = Some((frame.features.clone(), camera));
             return Ok(FrameOutcome::Matched {
                 node: matched,
                 similarity,
@@ -305,14 +361,25 @@ impl<'s> OnlineBuilder<'s> {
         }
         let mut links = Vec::new();
         if let Some(p) = self.prev {
-            let link = match scored.into_iter().find(|(n, _)| *n == p) {
-                Some((_, s)) => s,
+            let link = match scored.iter().find(|(n, _)| *n == p) {
+                Some((_, s)) => s.clone(),
                 None => {
                     self.pairs_verified += 1;
                     self.ctx().verify_with_frame(p, new_id, &frame_input)?
                 }
             };
             links.push(edge_record(p, new_id, &link));
+        }
+        let mut also: Vec<NodeId> = scored
+            .iter()
+            .filter(|(n, s)| Some(*n) != self.prev && s.similarity > 0.0)
+            .map(|(n, _)| *n)
+            .collect();
+        also.sort_unstable();
+        for n in &also {
+            if let Some((_, s)) = scored.iter().find(|(m, _)| m == n) {
+                links.push(edge_record(*n, new_id, s));
+            }
         }
         let id = self.store.add_image(&new, &links)?;
         if id != new_id {
@@ -321,13 +388,18 @@ impl<'s> OnlineBuilder<'s> {
                 format!("the store gave the new image id {id}, expected {new_id}"),
             ));
         }
-        self.commit_image(id, frame, camera)?;
-        if let Some(p) = self.prev {
-            self.edges.insert((p, id));
+        self.commit_image(id, frame, camera.clone())?;
+        for l in &links {
+            self.edges.insert((l.a, l.b));
         }
         let linked_to = self.prev;
         self.prev = Some(id);
-        Ok(FrameOutcome::Added { id, linked_to })
+        self.last_frame = Some((frame.features.clone(), camera));
+        Ok(FrameOutcome::Added {
+            id,
+            linked_to,
+            also_linked_to: also,
+        })
     }
 
     /// Image pairs verified so far.

@@ -17,6 +17,7 @@ use topomap_map::map::cameras_of;
 use topomap_map::progress::Progress;
 use topomap_map::{BuildConfig, Map, MapStore, Pipeline, SqliteStore};
 use topomap_sim::floorplan::FloorPlan;
+use topomap_sim::covis::{DEFAULT_CELL, PatchSet};
 use topomap_sim::render::{RenderParams, default_panorama};
 use topomap_sim::survey::{SurveyPose, survey_poses};
 use topomap_sim::world::{Scene, World, WorldParams};
@@ -38,6 +39,8 @@ struct Scene1 {
     poses: Vec<SurveyPose>,
     images: Vec<(String, GrayImage)>,
     extracted: Vec<Extracted>,
+    /// The surface patches each panorama sees (the renderer's ground truth).
+    patches: Vec<PatchSet>,
 }
 
 fn scene() -> &'static Scene1 {
@@ -47,21 +50,21 @@ fn scene() -> &'static Scene1 {
         let world = World::new(&FloorPlan::office(), &WorldParams::default()).unwrap();
         let camera = default_panorama().unwrap();
         let poses = poses();
-        let images: Vec<(String, GrayImage)> = poses
+        let truth = RenderParams {
+            ground_truth: true,
+            ..RenderParams::default()
+        };
+        let (images, patches): (Vec<(String, GrayImage)>, Vec<PatchSet>) = poses
             .iter()
             .enumerate()
             .map(|(i, p)| {
                 let v = world
-                    .render(
-                        &p.pose,
-                        &camera,
-                        &Scene::default(),
-                        &RenderParams::default(),
-                    )
+                    .render(&p.pose, &camera, &Scene::default(), &truth)
                     .unwrap();
-                (format!("pano{i:03}.png"), v.image)
+                let patches = PatchSet::from_view(&v, DEFAULT_CELL, 2).unwrap();
+                ((format!("pano{i:03}.png"), v.image), patches)
             })
-            .collect();
+            .unzip();
         let pipeline = Pipeline::new(&config()).unwrap();
         let (extracted, skipped) =
             extract_gray(images.clone(), &config().camera, &pipeline, &QUIET);
@@ -75,6 +78,7 @@ fn scene() -> &'static Scene1 {
             poses,
             images,
             extracted,
+            patches,
         }
     })
 }
@@ -104,7 +108,7 @@ fn truth(s: &Scene1) -> Truth {
 }
 
 #[test]
-fn batch_build_links_only_nearby_images_and_the_store_round_trips() {
+fn batch_build_links_only_images_that_share_a_surface_and_the_store_round_trips() {
     let s = scene();
     let n = s.extracted.len();
     assert!((20..=40).contains(&n), "{n} panoramas");
@@ -119,10 +123,14 @@ fn batch_build_links_only_nearby_images_and_the_store_round_trips() {
     assert!(summary.edges >= n, "only {} edges", summary.edges);
     assert!(summary.pairs_verified >= summary.edges);
     assert_eq!(summary.edges, graph.graph.edge_count());
+    // Every link joins two panoramas that see a common surface patch (the renderer's truth;
+    // links may be long where a corridor is seen end to end).
     for e in edge_records(&graph) {
-        let (pa, pb) = (&s.poses[e.a as usize].pose, &s.poses[e.b as usize].pose);
+        let (a, b) = (e.a as usize, e.b as usize);
+        let (pa, pb) = (&s.poses[a].pose, &s.poses[b].pose);
         let d = (pa.x - pb.x).hypot(pa.y - pb.y);
-        assert!(d < 5.0, "edge {}–{} spans {d:.1} m", e.a, e.b);
+        let shared = s.patches[a].shared(&s.patches[b], 1);
+        assert!(shared > 0, "edge {a}–{b} ({d:.1} m) joins views that share no surface");
     }
 
     let map = Map::load(&store).unwrap();

@@ -133,7 +133,8 @@ fn online_build_closes_the_loop_and_is_thread_count_independent() {
         out1[0],
         FrameOutcome::Added {
             id: 0,
-            linked_to: None
+            linked_to: None,
+            also_linked_to: vec![]
         }
     );
     let added = out1
@@ -234,14 +235,15 @@ fn matched_similarities(out: &[FrameOutcome]) -> Vec<f64> {
 }
 
 #[test]
-fn match_similarity_threshold_keeps_more_of_the_sequence() {
+fn match_similarity_threshold_replaces_the_relative_rule() {
     let frames = frames();
     let mut plain = SqliteStore::in_memory().unwrap();
     let (out_plain, _) = run(&mut plain, frames);
     let n_plain = plain.image_count().unwrap();
     let s_plain = matched_similarities(&out_plain);
     let mut counts = Vec::new();
-    for t in [0.1, 0.2, 0.3] {
+    // 1e-9: any verified link is a match (the image-collections paper's rule).
+    for t in [1e-9, 0.1, 0.2, 0.3] {
         let cfg = BuildConfig {
             match_similarity: Some(t),
             ..config()
@@ -260,11 +262,12 @@ fn match_similarity_threshold_keeps_more_of_the_sequence() {
         counts.push(n);
     }
     eprintln!("no threshold: matched similarities {s_plain:.3?}");
-    // The threshold is a real knob: the map is denser than without it, and no sparser for a
-    // stricter threshold.
-    assert!(counts[0] >= n_plain);
+    // The threshold is a real knob: no sparser for a stricter threshold, and denser at 0.3
+    // than with any verified link as a match; the default (relative) rule keeps more of the
+    // sequence than the paper's rule.
     assert!(counts.windows(2).all(|w| w[0] <= w[1]), "{counts:?}");
-    assert!(counts[2] > n_plain, "{counts:?} vs {n_plain}");
+    assert!(counts[3] > counts[0], "{counts:?}");
+    assert!(n_plain > counts[0], "{counts:?} vs {n_plain}");
 }
 
 #[test]

@@ -295,14 +295,24 @@ fn push_frame(
         .push(frame)
         .map_err(|e| Error::new(e.kind(), format!("frame {}: {}", frame.name, e.message())))?;
     match outcome {
-        FrameOutcome::Added { id, linked_to } => {
+        FrameOutcome::Added {
+            id,
+            linked_to,
+            also_linked_to,
+        } => {
+            let also = if also_linked_to.is_empty() {
+                String::new()
+            } else {
+                let list: Vec<String> = also_linked_to.iter().map(|n| n.to_string()).collect();
+                format!(", also to {}", list.join(", "))
+            };
             ctx.say(match linked_to {
-                Some(p) => format!("added {} as node {id} (linked to {p})", frame.name),
-                None => format!("added {} as node {id}", frame.name),
+                Some(p) => format!("added {} as node {id} (linked to {p}{also})", frame.name),
+                None if also.is_empty() => format!("added {} as node {id}", frame.name),
+                None => format!("added {} as node {id} (linked{also})", frame.name),
             });
-            frames.push(
-                json!({"name": frame.name, "outcome": "added", "node": id, "linked": linked_to}),
-            );
+            frames.push(json!({"name": frame.name, "outcome": "added", "node": id,
+                "linked": linked_to, "also_linked": also_linked_to}));
         }
         FrameOutcome::Matched {
             node,

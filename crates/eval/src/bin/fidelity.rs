@@ -10,12 +10,17 @@
 //! - `--only TEXT`: only the rows whose name contains TEXT.
 //! - `--config JSON`: fields of the `BuildConfig` to change from the defaults (e.g.
 //!   `{"similarity": "inlier-ratio"}`), to compare a default with another.
-//! - `--out DIR`: also write `DIR/fidelity.md` and `DIR/fidelity.json`.
+//! - `--online`: also the online table: a tour through each world mapped by the online builder
+//!   (`topomap_eval::online`).
+//! - `--online-only`: only the online table (no batch rows, real sets or unrelated pairs).
+//! - `--out DIR`: also write `DIR/fidelity.md` and `DIR/fidelity.json` (and
+//!   `DIR/fidelity-online.md`, `DIR/fidelity-online.json` with the online table).
 #![allow(clippy::print_stdout)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use topomap_eval::online::{OnlineRow, online_markdown, run_online};
 use topomap_eval::real::{real_sets, run_real};
 use topomap_eval::row::{Row, markdown};
 use topomap_eval::unrelated::unrelated_links;
@@ -29,6 +34,8 @@ struct Args {
     only: Option<String>,
     config: BuildConfig,
     out: Option<PathBuf>,
+    online: bool,
+    batch: bool,
 }
 
 fn parse() -> Result<Args, String> {
@@ -39,6 +46,8 @@ fn parse() -> Result<Args, String> {
         only: None,
         config: BuildConfig::default(),
         out: None,
+        online: false,
+        batch: true,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -52,6 +61,13 @@ fn parse() -> Result<Args, String> {
             }
             "--only" => args.only = Some(value()?),
             "--no-real" => args.real = false,
+            "--online" => args.online = true,
+            "--online-only" => {
+                args.online = true;
+                args.batch = false;
+                args.real = false;
+                args.unrelated = 0;
+            }
             "--unrelated" => {
                 let v = value()?;
                 args.unrelated = v
@@ -78,7 +94,7 @@ fn parse() -> Result<Args, String> {
                     .map_err(|e| format!("--config {v:?}: {e}"))?;
             }
             "-h" | "--help" => {
-                return Err("usage: fidelity [--worlds N] [--no-real] [--unrelated N] [--only TEXT] [--config JSON] [--out DIR]".into());
+                return Err("usage: fidelity [--worlds N] [--no-real] [--unrelated N] [--only TEXT] [--config JSON] [--online | --online-only] [--out DIR]".into());
             }
             other => return Err(format!("unknown argument {other:?} (see --help)")),
         }
@@ -98,8 +114,25 @@ fn main() -> ExitCode {
     let mut rows: Vec<Row> = Vec::new();
     let mut samples = Vec::new();
     let keep = |name: &str| args.only.as_deref().is_none_or(|o| name.contains(o));
+    let mut online_rows: Vec<OnlineRow> = Vec::new();
     for (k, spec) in world_specs(args.worlds).into_iter().enumerate() {
         if !keep(&spec.name()) {
+            continue;
+        }
+        if args.online {
+            let t = std::time::Instant::now();
+            match run_online(&spec, &args.config) {
+                Ok(r) => {
+                    eprintln!("online {}  [{:.0} s]", r.markdown(), t.elapsed().as_secs_f64());
+                    online_rows.push(r);
+                }
+                Err(e) => {
+                    eprintln!("fidelity: online {spec:?}: {e}");
+                    return ExitCode::FAILURE;
+                }
+            }
+        }
+        if !args.batch {
             continue;
         }
         let t = std::time::Instant::now();
@@ -164,15 +197,31 @@ fn main() -> ExitCode {
         None
     };
     let table = markdown(&rows, unrelated);
-    println!("{table}");
+    let online_table = online_markdown(&online_rows);
+    if args.batch {
+        println!("{table}");
+    }
+    if args.online {
+        println!("{online_table}");
+    }
     if let Some(dir) = &args.out {
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(dir)?;
-            std::fs::write(dir.join("fidelity.md"), &table)?;
-            std::fs::write(
-                dir.join("fidelity.json"),
-                serde_json::to_string_pretty(&rows).unwrap_or_default(),
-            )
+            if args.batch {
+                std::fs::write(dir.join("fidelity.md"), &table)?;
+                std::fs::write(
+                    dir.join("fidelity.json"),
+                    serde_json::to_string_pretty(&rows).unwrap_or_default(),
+                )?;
+            }
+            if args.online {
+                std::fs::write(dir.join("fidelity-online.md"), &online_table)?;
+                std::fs::write(
+                    dir.join("fidelity-online.json"),
+                    serde_json::to_string_pretty(&online_rows).unwrap_or_default(),
+                )?;
+            }
+            Ok(())
         };
         if let Err(e) = write() {
             eprintln!("fidelity: cannot write {}: {e}", dir.display());
