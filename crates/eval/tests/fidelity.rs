@@ -7,6 +7,7 @@
 //! message and are skipped (a user's clone).
 #![allow(clippy::expect_used)] // test fixtures fail loudly
 
+use topomap_eval::online::{ONLINE_HEADER, run_online};
 use topomap_eval::real::{RealSet, real_sets, run_real};
 use topomap_eval::row::Row;
 use topomap_eval::worlds::{CameraKind, WorldSource, WorldSpec, run_world};
@@ -92,4 +93,36 @@ fn a_generated_world_is_mapped_without_false_links() {
     assert!(near.rate() >= 0.8, "near pairs {near:?}");
     let loo = row.loo_localization.expect("leave-one-out");
     assert!(loo.rate() >= 0.95, "leave-one-out {loo:?}");
+}
+
+#[test]
+fn an_online_tour_of_the_office_is_a_posed_map() {
+    let spec = WorldSpec {
+        source: WorldSource::Office,
+        camera: CameraKind::Cylindrical,
+        seed: 0,
+    };
+    let row = run_online(&spec, &BuildConfig::default()).expect("the office tour maps online");
+    eprintln!("{ONLINE_HEADER}\n{}", row.markdown());
+    // Before the keyframe rule (any verified link a match): 7 nodes for 216 frames, linked by
+    // 6 unverified sequence links and no pair link; leave-one-out 2/7.
+    assert_eq!(row.false_matches, 0, "{row:?}");
+    assert_eq!(row.false_links, 0, "{row:?}");
+    assert_eq!(row.look_alike_links, Some(0), "{row:?}");
+    assert_eq!(row.components, 1, "{row:?}");
+    assert!(
+        row.nodes > 7 && row.nodes * 4 <= row.frames,
+        "more than a node per room, far fewer than the frames: {row:?}"
+    );
+    // Consecutive nodes are linked by verified pair links with poses.
+    assert!(row.links >= row.nodes && row.sequence_links * 10 <= row.links, "{row:?}");
+    assert!(row.posed_links + 1 >= row.nodes, "{row:?}");
+    // The targets are ≤ 1 % headings over 0.5 rad and ≥ 97 % leave-one-out; measured
+    // 2/77 and 23/25 (2026-12-24): these bounds guard what holds, not the targets.
+    assert!(row.heading_gross * 20 <= row.posed_links, "{row:?}");
+    assert!(
+        row.loo_localization.rate() >= 0.85,
+        "leave-one-out {:?}",
+        row.loo_localization
+    );
 }

@@ -76,9 +76,9 @@ pub struct BuildConfig {
 impl Default for BuildConfig {
     /// Panoramas (`cylindrical:f=163`), the verifier chosen by the camera (`"auto"`), brute-force
     /// matching, vocabulary tree shortlist of 12 (no transitive pairs), the navigation paper's
-    /// inlier-ratio similarity (`"auto"` is better on the fidelity table's panoramas but changes
-    /// the online builder's maps, which it was not measured on; see benches/README.md), ratio 0.8,
-    /// seed 0.
+    /// inlier-ratio similarity (`"auto"` is better on the fidelity table's panoramas, batch and
+    /// online, but links 4 of the demo's 1024 pairs of look-alike rooms, where the ratio links
+    /// none; see benches/README.md), ratio 0.8, seed 0.
     fn default() -> Self {
         BuildConfig {
             camera: "cylindrical:f=163".into(),

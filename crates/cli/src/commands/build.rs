@@ -65,18 +65,20 @@ pub struct BuildArgs {
     /// Lowe's ratio of the descriptor matching [default: 0.8].
     #[arg(long)]
     pub ratio: Option<f32>,
-    /// Online (sequence) build, the image-collections paper's: for each frame in name order the
-    /// index shortlist is verified; a match only adds a link from the previous frame's node to the
-    /// matched node (a loop closure), otherwise the frame becomes a new node linked to the
-    /// previous one. One line per frame is printed as it is stored; every frame is one
+    /// Online (sequence) build, after the image-collections paper's: for each frame in name
+    /// order the index shortlist is verified; a frame matches a node it sees at least half as
+    /// well as the previous frame (a match only adds a link from the previous frame's node to the
+    /// matched node, a loop closure), otherwise the frame becomes a new node linked to the
+    /// previous one and to every node it verified with. One line per frame is printed as it is stored; every frame is one
     /// transaction, so a killed build keeps every frame reported. The vocabulary of a new map is
     /// trained on the first min(n, 32) frames. Frames whose name is already in the map are
     /// skipped (continuing a build).
     #[arg(long)]
     pub online: bool,
     /// With `--online`: a frame matches a map node only when their similarity is at least S
-    /// (default: any verified link is a match, the paper's rule, which keeps a dense sequence to
-    /// a few nodes; a threshold such as 0.2 for inlier-ratio keeps more of it).
+    /// (default: at least half the frame's similarity to the previous frame; 1e-9 gives the
+    /// paper's rule, any verified link is a match, which keeps a sequence to about a node per
+    /// room; a threshold such as 0.3 for inlier-ratio keeps more of it).
     #[arg(
         long,
         value_name = "S",
