@@ -10,7 +10,7 @@
 //! | `"inlier-count"` | number of inliers when at least `min_inliers` | image collections |
 //! | `"appearance"` | number of ratio-test matches when at least `min_matches` | hierarchical map, step 1 |
 //! | `"a-contrario"` | `r = inliers / min(features_a, features_b)` when the model is significant (`log10 NFA < 0`) and has more than 8 inliers | the navigation paper's `r`, the acceptance of ORSA (Moisan & Stival 2004) |
-//! | `"a-contrario-spread"` | as `"a-contrario"`, and the inliers off their largest structure (a plane; a pure rotation's densest cap) are significant too | a support that one repeated structure cannot explain |
+//! | `"a-contrario-spread"` | as `"a-contrario"`, and the inliers off their largest structure (a plane; a pure rotation's densest cap), each observation counted once, are significant too | a support that one repeated structure cannot explain; the default for panoramas (`"auto"` of the map's build config) |
 //!
 //! **`"a-contrario"`** ([`Significant`]) keeps the navigation paper's weight `r` (so
 //! `1/S` routes as there) but accepts a link by the a-contrario test of
@@ -26,7 +26,11 @@
 //! ([`Verification::log10_nfa_off_plane`]; for a pure rotation, whose points one homography
 //! explains near or far, the structure is the densest cap of 22.5°: one poster seen from two
 //! places is a rotation within it). A planar outcome is one plane by what it says, so it is no
-//! spread link. The price is true links whose support is one wall or a couple of small
+//! spread link. Off the structure each observation counts once: SIFT gives a keypoint one
+//! descriptor per dominant orientation, so one observation can be several matches, which the
+//! chance model takes as independent (`topomap_robust::structure::repeated_observations`; with
+//! them counted, 4 of the demo's 1024 pairs of look-alike rooms passed). The price is true links
+//! whose support is one wall or a couple of small
 //! clusters: between the weakly textured panoramas of the real 360° home tour most neighbour
 //! links are such (benches/README.md).
 //!

@@ -75,17 +75,17 @@ pub struct BuildConfig {
 
 impl Default for BuildConfig {
     /// Panoramas (`cylindrical:f=163`), the verifier chosen by the camera (`"auto"`), brute-force
-    /// matching, vocabulary tree shortlist of 12 (no transitive pairs), the navigation paper's
-    /// inlier-ratio similarity (`"auto"` is better on the fidelity table's panoramas, batch and
-    /// online, but links 4 of the demo's 1024 pairs of look-alike rooms, where the ratio links
-    /// none; see benches/README.md), ratio 0.8, seed 0.
+    /// matching, vocabulary tree shortlist of 12 (no transitive pairs), the similarity chosen by
+    /// the camera (`"auto"`: a-contrario with support spread off its largest structure for
+    /// panoramas, the navigation paper's inlier ratio for a pinhole camera;
+    /// [`BuildConfig::similarity_name`]), ratio 0.8, seed 0.
     fn default() -> Self {
         BuildConfig {
             camera: "cylindrical:f=163".into(),
             verifier: AUTO_VERIFIER.into(),
             matcher: "brute".into(),
             index: "vocabtree".into(),
-            similarity: "inlier-ratio".into(),
+            similarity: AUTO_SIMILARITY.into(),
             candidates: 12,
             transitive: 0,
             ratio: topomap_traits::DEFAULT_RATIO,
@@ -146,8 +146,8 @@ impl BuildConfig {
 
     /// The similarity's registry name: [`BuildConfig::similarity`], with [`AUTO_SIMILARITY`]
     /// resolved by the camera: `"a-contrario-spread"` for the panoramas, `"inlier-ratio"` for a
-    /// pinhole camera (not the default yet: see [`BuildConfig::default`]). Chosen on the fidelity
-    /// table (benches/README.md): on the panoramic worlds
+    /// pinhole camera (the default). Chosen on the fidelity table (benches/README.md), batch and
+    /// online: on the panoramic worlds
     /// and the real 360° tour the spread test links what the fixed ratio misses (the tour: 1
     /// edge and 31 components with the ratio) and drops the chance links and the repeated
     /// structures (unrelated pairs 1 in 1000 against 11); on pinhole views the a-contrario
@@ -347,15 +347,16 @@ mod tests {
             pinhole.pipeline().unwrap().similarity.name(),
             "inlier-ratio"
         );
-        // A named measure passes through; the default stays the navigation paper's.
+        // A named measure passes through; the default is the camera's.
         let named = BuildConfig {
             similarity: "a-contrario".into(),
             ..pinhole
         };
         assert_eq!(named.similarity_name().unwrap(), "a-contrario");
+        assert_eq!(BuildConfig::default().similarity, AUTO_SIMILARITY);
         assert_eq!(
             BuildConfig::default().similarity_name().unwrap(),
-            "inlier-ratio"
+            "a-contrario-spread"
         );
         let bad = BuildConfig {
             similarity: "nope".into(),

@@ -271,6 +271,31 @@ pub fn largest_cap(data: &Correspondences, indices: &[usize], radius_rad: f64) -
     best
 }
 
+/// Correspondences that repeat an observation of an earlier one: the same bearing in image `a`
+/// or in image `b`, bit for bit (ascending indices; empty without bearings). SIFT gives a
+/// keypoint one descriptor per dominant orientation, so one observation can be two or three
+/// tentative matches; the chance model of the structure test takes matches as independent, so
+/// the test counts each observation once.
+///
+/// Complexity O(n log n).
+pub fn repeated_observations(data: &Correspondences) -> Vec<usize> {
+    let Some((a, b)) = data.bearings() else {
+        return Vec::new();
+    };
+    let key = |v: &Vector3<f64>| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+    let mut seen_a = std::collections::HashSet::with_capacity(a.len());
+    let mut seen_b = std::collections::HashSet::with_capacity(b.len());
+    let mut out = Vec::new();
+    for (i, (va, vb)) in a.iter().zip(b.iter()).enumerate() {
+        let new_a = seen_a.insert(key(va));
+        let new_b = seen_b.insert(key(vb));
+        if !(new_a && new_b) {
+            out.push(i);
+        }
+    }
+    out
+}
+
 /// `log10 NFA` ([`crate::acontrario::log10_nfa`]) of a model's inliers that lie off its largest
 /// planar structure `plane` (distinct indices into the correspondences): the significance the
 /// support keeps when that structure is taken away. `background` is the model's

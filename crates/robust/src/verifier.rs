@@ -537,11 +537,15 @@ fn significances(
             Space::Pixels => threshold * data.angular_resolution()?,
         };
         let indices: Vec<usize> = (0..inliers.len()).filter(|&i| inliers[i]).collect();
-        let plane = if rotation {
+        let mut plane = if rotation {
             structure::largest_cap(data, &indices, structure::STRUCTURE_CAP_RAD)
         } else {
             structure::largest_plane(data, &indices, threshold_rad, seed)
         };
+        // Each observation counts once off the structure.
+        plane.extend(structure::repeated_observations(data));
+        plane.sort_unstable();
+        plane.dedup();
         Some(structure::log10_nfa_off_plane(
             &background,
             &r,
@@ -744,6 +748,54 @@ mod tests {
                 assert!(off > 0.0, "one poster: off-plane log10 NFA {off}");
             }
         }
+    }
+
+    /// The structure test counts each observation once: four points off a wall, each matched
+    /// five times (one keypoint, several orientations), are four observations, too few to be
+    /// significant off the wall; twenty distinct points are significant.
+    #[test]
+    fn repeated_observations_are_one_observation_off_the_structure() {
+        use nalgebra::{Rotation3, Vector3};
+        let r = Rotation3::from_euler_angles(0.02, 0.3, -0.01);
+        let t = Vector3::new(0.8, 0.1, 0.3);
+        let point = |i: usize, on: bool| {
+            let (u, v) = ((i as f64 * 0.731).sin() * 2.0, (i as f64 * 1.37).cos() * 1.5);
+            let z = if on {
+                4.0
+            } else {
+                2.0 + (i as f64 * 0.53).sin().abs() * 5.0
+            };
+            Vector3::new(u, v, z)
+        };
+        let support = |off: usize, copies: usize| {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for i in 0..80 {
+                let x = point(i, true);
+                a.push(x.normalize());
+                b.push((r * x + t).normalize());
+            }
+            for i in 0..off {
+                let x = point(100 + i, false);
+                for _ in 0..copies {
+                    a.push(x.normalize());
+                    b.push((r * x + t).normalize());
+                }
+            }
+            Correspondences::from_bearings(a, b, 1.0 / 500.0).unwrap()
+        };
+        let repeated = support(4, 5);
+        assert_eq!(
+            structure::repeated_observations(&repeated),
+            (80..100).filter(|i| (i - 80) % 5 != 0).collect::<Vec<_>>()
+        );
+        let out = five_point().verify(&repeated, 5).unwrap();
+        assert_eq!(out.n_inliers(), 100);
+        assert!(out.log10_nfa.is_some_and(|x| x < -10.0), "{out:?}");
+        let off = out.log10_nfa_off_plane.unwrap();
+        assert!(off >= 0.0, "four observations off the wall: log10 NFA {off}");
+        let distinct = five_point().verify(&support(20, 1), 5).unwrap();
+        let off = distinct.log10_nfa_off_plane.unwrap();
+        assert!(off < -5.0, "twenty points off the wall: log10 NFA {off}");
     }
 
     /// The parallax of a verified support is the planted one: the median angle between `R a`

@@ -50,7 +50,7 @@ pub struct BuildArgs {
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(topomap_map::config::INDEX_NAMES))]
     pub index: Option<String>,
     /// Similarity measure; `auto` picks a-contrario-spread for panoramas and inlier-ratio for a
-    /// pinhole camera [default: inlier-ratio].
+    /// pinhole camera [default: auto].
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
         std::iter::once(topomap_map::config::AUTO_SIMILARITY).chain(topomap_graph::similarity::SIMILARITY_NAMES)))]
     pub similarity: Option<String>,
