@@ -106,8 +106,7 @@ impl OnlineRow {
             self.links,
             self.sequence_links,
             share(self.false_links, self.links),
-            self.look_alike_links
-                .map_or("–".into(), |n| n.to_string()),
+            self.look_alike_links.map_or("–".into(), |n| n.to_string()),
             self.components,
             share(self.heading_gross, self.posed_links),
             self.heading_median
@@ -182,8 +181,15 @@ pub fn run_online(spec: &WorldSpec, config: &BuildConfig) -> Result<OnlineRow> {
             FrameOutcome::Matched { node, .. } => matches.push((i, node)),
         }
     }
+    let loops = builder.loop_report().clone();
     drop(builder);
     let build_seconds = t.elapsed().as_secs_f64();
+    eprintln!(
+        "online loop constraints: {} new links judged, {} reversed, {} withdrawn",
+        loops.checked,
+        loops.reversed.len(),
+        loops.withdrawn.len()
+    );
 
     let frame_of = |node: u32| node_frame.get(node as usize).copied();
     let mut row = OnlineRow {
@@ -237,12 +243,7 @@ pub fn run_online(spec: &WorldSpec, config: &BuildConfig) -> Result<OnlineRow> {
                 .any(|&(p, q)| (p, q) == (ra, rb) || (q, p) == (ra, rb)),
             _ => false,
         };
-        row.look_alike_links = Some(
-            pair_links
-                .iter()
-                .filter(|&&(a, b, _)| alike(a, b))
-                .count(),
-        );
+        row.look_alike_links = Some(pair_links.iter().filter(|&&(a, b, _)| alike(a, b)).count());
     }
     row.components = components(row.nodes, &all);
     let pm = pose_measures(pair_links.iter().copied(), &truth.relative);

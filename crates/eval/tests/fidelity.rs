@@ -115,7 +115,10 @@ fn an_online_tour_of_the_office_is_a_posed_map() {
         "more than a node per room, far fewer than the frames: {row:?}"
     );
     // Consecutive nodes are linked by verified pair links with poses.
-    assert!(row.links >= row.nodes && row.sequence_links * 10 <= row.links, "{row:?}");
+    assert!(
+        row.links >= row.nodes && row.sequence_links * 10 <= row.links,
+        "{row:?}"
+    );
     assert!(row.posed_links + 1 >= row.nodes, "{row:?}");
     // The targets are ≤ 1 % headings over 0.5 rad and ≥ 97 % leave-one-out; measured
     // 2/77 and 23/25 (2026-12-24): these bounds guard what holds, not the targets.

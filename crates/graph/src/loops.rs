@@ -81,74 +81,136 @@ pub struct LoopReport {
     pub withdrawn: Vec<(u32, u32)>,
 }
 
-/// The parallax of edge `e` (pixels), 0 when unknown (such an edge judges no other).
-fn parallax(g: &AppearanceGraph, e: EdgeIndex) -> f64 {
-    g.graph
-        .edge_weight(e)
-        .and_then(|w| w.parallax)
-        .filter(|p| p.is_finite())
-        .unwrap_or(0.0)
-}
-
-/// The pose from image `from` to the other end of edge `e`, when it is a verified pose.
-fn pose_from(g: &AppearanceGraph, e: EdgeIndex, from: NodeIndex) -> Option<RelativePose> {
-    let (x, y) = g.graph.edge_endpoints(e)?;
-    let w = g.graph.edge_weight(e)?;
-    if w.outcome != Some(Outcome::Verified) {
-        return None;
+impl LoopReport {
+    /// Adds another report's counts and links (kept sorted).
+    pub fn add(&mut self, other: LoopReport) {
+        self.checked += other.checked;
+        self.reversed.extend(other.reversed);
+        self.withdrawn.extend(other.withdrawn);
+        self.reversed.sort_unstable();
+        self.withdrawn.sort_unstable();
     }
-    let p = w.pose()?;
-    // The stored pose maps the lower image index to the higher.
-    Some(if from.index() == x.index().min(y.index()) {
-        p
-    } else {
-        invert_pose(&p)
-    })
 }
 
-/// The votes of edge `(a, b)`'s triangles: `(rotation closes, rotation fails, for, against)`.
-fn votes(g: &AppearanceGraph, e: EdgeIndex) -> Option<(usize, usize, usize, usize)> {
-    let (a, b) = g.graph.edge_endpoints(e)?;
-    let ab = pose_from(g, e, a)?;
+/// The posed links a loop check reads: the appearance graph of a batch build, or the links an
+/// online builder made (`topomap_map::online`).
+pub trait PosedLinks {
+    /// The images linked to image `a` (any order: the votes are counts).
+    fn neighbours(&self, a: usize) -> Vec<usize>;
+    /// The link between `from` and `to`, when there is one: its verified pose from `from`'s
+    /// camera to `to`'s (`None` when the link has no verified pose) and its parallax in pixels
+    /// (0 when unknown: such a link judges no other).
+    fn link(&self, from: usize, to: usize) -> Option<(Option<RelativePose>, f64)>;
+}
+
+/// What the triangles of one link say ([`link_votes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Votes {
+    /// Triangles whose rotation loop closes.
+    pub close: usize,
+    /// Triangles whose rotation loop fails.
+    pub fail: usize,
+    /// Closing triangles that vote for the link's direction.
+    pub pro: usize,
+    /// Closing triangles that vote against it.
+    pub against: usize,
+}
+
+/// What the loop constraints do to a link ([`decide`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopDecision {
+    /// No triangle of better-determined legs judged the link.
+    Unjudged,
+    /// The pose stands.
+    Keep,
+    /// The translation is reversed (`t → −t`).
+    Reverse,
+    /// The pose is withdrawn (the link stays).
+    Withdraw,
+}
+
+/// The rule of the [module](self) on a link's votes.
+pub fn decide(v: &Votes) -> LoopDecision {
+    if v.close + v.fail == 0 {
+        LoopDecision::Unjudged
+    } else if v.fail >= LOOP_MIN_VOTES && v.fail > v.close {
+        LoopDecision::Withdraw
+    } else if v.against >= LOOP_MIN_VOTES && v.against > 2 * v.pro {
+        LoopDecision::Reverse
+    } else {
+        LoopDecision::Keep
+    }
+}
+
+/// The votes of link `(a, b)`'s triangles among `links` (see the [module](self)); `None` when the
+/// link does not exist or has no verified pose.
+pub fn link_votes(links: &impl PosedLinks, a: usize, b: usize) -> Option<Votes> {
+    let (ab, parallax_ab) = links.link(a, b)?;
+    let ab = ab?;
     let w = ab.direction_to_other();
-    let judged = LOOP_PARALLAX_RATIO * parallax(g, e);
-    let (mut close, mut fail, mut pro, mut con) = (0, 0, 0, 0);
-    for ea in g.graph.edges(a) {
-        let c = if ea.source() == a {
-            ea.target()
-        } else {
-            ea.source()
-        };
-        if c == b {
+    let judged = LOOP_PARALLAX_RATIO * parallax_ab;
+    let mut v = Votes::default();
+    for c in links.neighbours(a) {
+        if c == b || c == a {
             continue;
         }
-        let Some(eb) = g.graph.find_edge(c, b) else {
+        let (Some((ac, pac)), Some((cb, pcb))) = (links.link(a, c), links.link(c, b)) else {
             continue;
         };
-        if parallax(g, ea.id()) <= judged || parallax(g, eb) <= judged {
+        if pac <= judged || pcb <= judged {
             continue;
         }
-        let (Some(ac), Some(cb)) = (pose_from(g, ea.id(), a), pose_from(g, eb, c)) else {
+        let (Some(ac), Some(cb)) = (ac, cb) else {
             continue;
         };
         let composed = cb.rotation * ac.rotation;
         if composed.angle_to(&ab.rotation) > LOOP_ROTATION_TOLERANCE {
-            fail += 1;
+            v.fail += 1;
             continue;
         }
-        close += 1;
+        v.close += 1;
         let u = ac.direction_to_other();
-        let v = ac.rotation.inverse() * cb.direction_to_other();
-        let uv = angle(&u, &v);
-        let excess = angle(&u, &w) + angle(&w, &v) - uv;
-        let reversed = angle(&u, &-w) + angle(&-w, &v) - uv;
+        let vv = ac.rotation.inverse() * cb.direction_to_other();
+        let uv = angle(&u, &vv);
+        let excess = angle(&u, &w) + angle(&w, &vv) - uv;
+        let reversed = angle(&u, &-w) + angle(&-w, &vv) - uv;
         if excess <= LOOP_DIRECTION_TOLERANCE && reversed > LOOP_DIRECTION_MARGIN {
-            pro += 1;
+            v.pro += 1;
         } else if reversed <= LOOP_DIRECTION_TOLERANCE && excess > LOOP_DIRECTION_MARGIN {
-            con += 1;
+            v.against += 1;
         }
     }
-    Some((close, fail, pro, con))
+    Some(v)
+}
+
+impl PosedLinks for AppearanceGraph {
+    fn neighbours(&self, a: usize) -> Vec<usize> {
+        let a = NodeIndex::new(a);
+        self.graph
+            .edges(a)
+            .map(|e| {
+                if e.source() == a {
+                    e.target().index()
+                } else {
+                    e.source().index()
+                }
+            })
+            .collect()
+    }
+
+    fn link(&self, from: usize, to: usize) -> Option<(Option<RelativePose>, f64)> {
+        let e = self
+            .graph
+            .find_edge(NodeIndex::new(from), NodeIndex::new(to))?;
+        let w = self.graph.edge_weight(e)?;
+        let pose = w
+            .pose()
+            .filter(|_| w.outcome == Some(Outcome::Verified))
+            // The stored pose maps the lower image index to the higher.
+            .map(|p| if from < to { p } else { invert_pose(&p) });
+        let parallax = w.parallax.filter(|p| p.is_finite()).unwrap_or(0.0);
+        Some((pose, parallax))
+    }
 }
 
 /// Applies the loop constraints of the [module](self) to the poses of `graph`'s edges and says
@@ -157,13 +219,17 @@ fn votes(g: &AppearanceGraph, e: EdgeIndex) -> Option<(usize, usize, usize, usiz
 /// Complexity: O(Σ_edges deg(a)) triangle look-ups.
 pub fn check_poses(graph: &mut AppearanceGraph) -> LoopReport {
     let mut report = LoopReport::default();
-    let decisions: Vec<(EdgeIndex, (usize, usize, usize, usize))> = graph
+    let decisions: Vec<(EdgeIndex, LoopDecision)> = graph
         .graph
         .edge_indices()
-        .filter_map(|e| votes(graph, e).map(|v| (e, v)))
+        .filter_map(|e| {
+            let (x, y) = graph.graph.edge_endpoints(e)?;
+            let v = link_votes(&*graph, x.index(), y.index())?;
+            Some((e, decide(&v)))
+        })
         .collect();
-    for (e, (close, fail, pro, con)) in decisions {
-        if close + fail == 0 {
+    for (e, decision) in decisions {
+        if decision == LoopDecision::Unjudged {
             continue;
         }
         report.checked += 1;
@@ -181,15 +247,18 @@ pub fn check_poses(graph: &mut AppearanceGraph) -> LoopReport {
         else {
             continue;
         };
-        if fail >= LOOP_MIN_VOTES && fail > close {
-            model.pose = None;
-            report.withdrawn.push(key);
-        } else if con >= LOOP_MIN_VOTES
-            && con > 2 * pro
-            && let Some(p) = model.pose.as_mut()
-        {
-            p.translation = -p.translation;
-            report.reversed.push(key);
+        match decision {
+            LoopDecision::Withdraw => {
+                model.pose = None;
+                report.withdrawn.push(key);
+            }
+            LoopDecision::Reverse => {
+                if let Some(p) = model.pose.as_mut() {
+                    p.translation = -p.translation;
+                    report.reversed.push(key);
+                }
+            }
+            LoopDecision::Keep | LoopDecision::Unjudged => {}
         }
     }
     report.reversed.sort_unstable();
@@ -229,6 +298,13 @@ mod tests {
         g.graph
             .find_edge(NodeIndex::new(a), NodeIndex::new(b))
             .unwrap()
+    }
+
+    /// The votes of edge `e` as `(close, fail, pro, against)`.
+    fn votes(g: &AppearanceGraph, e: EdgeIndex) -> Option<(usize, usize, usize, usize)> {
+        let (x, y) = g.graph.edge_endpoints(e)?;
+        let v = link_votes(g, x.index(), y.index())?;
+        Some((v.close, v.fail, v.pro, v.against))
     }
 
     /// Reverses the translation of link `(a, b)`.

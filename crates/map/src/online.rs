@@ -31,17 +31,26 @@
 //! weaker than half), consecutive nodes are linked by verified pair links with poses. The index
 //! is updated in memory after each commit.
 //!
+//! **Loop constraints.** Before a node's links (or a loop-closure link) are stored, the loop
+//! constraints of the batch builder ([`topomap_graph::loops`]) judge each new link's pose by the
+//! triangles it closes with the links this builder made, whose other two legs have more than
+//! twice its parallax: a contradicted rotation withdraws the pose (the link stays), a
+//! contradicted direction reverses the translation. Links already stored are not changed, and
+//! links loaded from a resumed map carry no parallax, so they neither judge nor are judged.
+//! [`OnlineBuilder::loop_report`] says what changed.
+//!
 //! Crash safety: every frame is one store call, so a killed process loses at most the frame in
 //! flight. A resumed build (an existing online map) starts without a previous node or frame.
 
-use std::collections::HashSet;
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use rayon::prelude::*;
 use serde::Serialize;
 use topomap_geometry::camera::AnyCamera;
-use topomap_graph::build::{ImageInput, PairRecord, pair_seed};
-use topomap_traits::{Error, ErrorKind, FeatureSet, ImageIndex, Result};
+use topomap_graph::build::{ImageInput, PairRecord, invert_pose, pair_seed};
+use topomap_graph::loops::{LoopDecision, LoopReport, PosedLinks, decide, link_votes};
+use topomap_traits::{Error, ErrorKind, FeatureSet, ImageIndex, Outcome, RelativePose, Result};
 
 use crate::build::Extracted;
 use crate::config::{BuildConfig, CONFIG_KEY, Pipeline};
@@ -87,18 +96,19 @@ pub struct OnlineBuilder<'s> {
     index: Arc<dyn ImageIndex>,
     features: Vec<FeatureSet>,
     cameras: Vec<AnyCamera>,
-    edges: HashSet<(NodeId, NodeId)>,
+    edges: LinkSet,
     prev: Option<NodeId>,
     /// The previous frame of the sequence (features and camera), the reference of a match.
     last_frame: Option<(FeatureSet, AnyCamera)>,
     pairs_verified: usize,
+    loops: LoopReport,
 }
 
 impl std::fmt::Debug for OnlineBuilder<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("OnlineBuilder")
             .field("images", &self.features.len())
-            .field("edges", &self.edges.len())
+            .field("edges", &self.edges.links.len())
             .field("prev", &self.prev)
             .field("pairs_verified", &self.pairs_verified)
             .finish()
@@ -211,7 +221,11 @@ impl<'s> OnlineBuilder<'s> {
             features.push(store.features(im.id)?);
         }
         let cameras = cameras_of(&images)?;
-        let edges = store.edges()?.iter().map(|e| (e.a, e.b)).collect();
+        let mut edges = LinkSet::default();
+        for e in store.edges()? {
+            // A stored link's parallax is not kept: it judges no new link, and is not judged.
+            edges.insert(&e, 0.0);
+        }
         // A new map trains on `training`; a resumed one on its stored images (when the index
         // is not stored itself).
         let stored: Vec<&FeatureSet> = features.iter().collect();
@@ -236,6 +250,7 @@ impl<'s> OnlineBuilder<'s> {
             prev: None,
             last_frame: None,
             pairs_verified: 0,
+            loops: LoopReport::default(),
         })
     }
 
@@ -340,12 +355,15 @@ impl<'s> OnlineBuilder<'s> {
             let linked_from = match self.prev {
                 Some(p) if p != matched => {
                     let (a, b) = (p.min(matched), p.max(matched));
-                    if !self.edges.contains(&(a, b)) {
+                    if !self.edges.contains(a, b) {
                         let link = self.ctx().verify_stored(a, b)?;
                         self.pairs_verified += 1;
-                        let rec = edge_record(a, b, &link);
-                        self.store.put_edges(std::slice::from_ref(&rec))?;
-                        self.edges.insert((a, b));
+                        let mut rec = [edge_record(a, b, &link)];
+                        let parallax = [parallax_of(&link)];
+                        let report = self.edges.judge(&mut rec, &parallax);
+                        self.store.put_edges(&rec)?;
+                        self.edges.insert(&rec[0], parallax[0]);
+                        self.loops.add(report);
                     }
                     Some(p)
                 }
@@ -360,6 +378,7 @@ impl<'s> OnlineBuilder<'s> {
             });
         }
         let mut links = Vec::new();
+        let mut parallaxes = Vec::new();
         if let Some(p) = self.prev {
             let link = match scored.iter().find(|(n, _)| *n == p) {
                 Some((_, s)) => s.clone(),
@@ -369,6 +388,7 @@ impl<'s> OnlineBuilder<'s> {
                 }
             };
             links.push(edge_record(p, new_id, &link));
+            parallaxes.push(parallax_of(&link));
         }
         let mut also: Vec<NodeId> = scored
             .iter()
@@ -379,8 +399,10 @@ impl<'s> OnlineBuilder<'s> {
         for n in &also {
             if let Some((_, s)) = scored.iter().find(|(m, _)| m == n) {
                 links.push(edge_record(*n, new_id, s));
+                parallaxes.push(parallax_of(s));
             }
         }
+        let report = self.edges.judge(&mut links, &parallaxes);
         let id = self.store.add_image(&new, &links)?;
         if id != new_id {
             return Err(Error::new(
@@ -389,9 +411,10 @@ impl<'s> OnlineBuilder<'s> {
             ));
         }
         self.commit_image(id, frame, camera.clone())?;
-        for l in &links {
-            self.edges.insert((l.a, l.b));
+        for (l, &p) in links.iter().zip(&parallaxes) {
+            self.edges.insert(l, p);
         }
+        self.loops.add(report);
         let linked_to = self.prev;
         self.prev = Some(id);
         self.last_frame = Some((frame.features.clone(), camera));
@@ -400,6 +423,11 @@ impl<'s> OnlineBuilder<'s> {
             linked_to,
             also_linked_to: also,
         })
+    }
+
+    /// What the loop constraints did to this builder's new links so far (see the module docs).
+    pub fn loop_report(&self) -> &LoopReport {
+        &self.loops
     }
 
     /// Image pairs verified so far.
@@ -495,5 +523,190 @@ fn edge_record(a: NodeId, b: NodeId, s: &Scored) -> EdgeRecord {
         } else {
             EdgeKind::Sequence
         },
+    }
+}
+
+/// The verification's parallax of a scored pair (0 when unknown).
+fn parallax_of(s: &Scored) -> f64 {
+    s.record
+        .verification
+        .as_ref()
+        .and_then(|v| v.parallax)
+        .filter(|p| p.is_finite())
+        .unwrap_or(0.0)
+}
+
+/// The links of the map as the loop constraints read them: verified poses from the lower node
+/// to the higher, with their parallax (pixels; 0 when unknown).
+#[derive(Debug, Default)]
+struct LinkSet {
+    adjacency: HashMap<NodeId, Vec<NodeId>>,
+    links: HashMap<(NodeId, NodeId), (Option<RelativePose>, f64)>,
+}
+
+/// A verified pose of a stored link, if it has one.
+fn verified_pose(e: &EdgeRecord) -> Option<RelativePose> {
+    e.pose
+        .filter(|_| e.outcome == Some(Outcome::Verified) && e.kind == EdgeKind::Pair)
+}
+
+impl LinkSet {
+    fn contains(&self, a: NodeId, b: NodeId) -> bool {
+        self.links.contains_key(&(a.min(b), a.max(b)))
+    }
+
+    fn insert(&mut self, e: &EdgeRecord, parallax: f64) {
+        let key = (e.a.min(e.b), e.a.max(e.b));
+        if self
+            .links
+            .insert(key, (verified_pose(e), parallax))
+            .is_none()
+        {
+            self.adjacency.entry(key.0).or_default().push(key.1);
+            self.adjacency.entry(key.1).or_default().push(key.0);
+        }
+    }
+
+    /// Judges the poses of `new` links (not yet in the set; `parallax` one per link) by the
+    /// triangles they close with the set and with each other, all read before any change, and
+    /// corrects them in place.
+    fn judge(&self, new: &mut [EdgeRecord], parallax: &[f64]) -> LoopReport {
+        let view = WithNew {
+            base: self,
+            new,
+            parallax,
+        };
+        let decisions: Vec<LoopDecision> = new
+            .iter()
+            .map(|e| {
+                link_votes(&view, e.a as usize, e.b as usize)
+                    .map_or(LoopDecision::Unjudged, |v| decide(&v))
+            })
+            .collect();
+        let mut report = LoopReport::default();
+        for (e, d) in new.iter_mut().zip(decisions) {
+            let key = (e.a.min(e.b), e.a.max(e.b));
+            match d {
+                LoopDecision::Unjudged => continue,
+                LoopDecision::Keep => {}
+                LoopDecision::Withdraw => {
+                    e.pose = None;
+                    report.withdrawn.push(key);
+                }
+                LoopDecision::Reverse => {
+                    if let Some(p) = e.pose.as_mut() {
+                        p.translation = -p.translation;
+                        report.reversed.push(key);
+                    }
+                }
+            }
+            report.checked += 1;
+        }
+        report
+    }
+}
+
+/// A [`LinkSet`] with new links on top.
+struct WithNew<'a> {
+    base: &'a LinkSet,
+    new: &'a [EdgeRecord],
+    parallax: &'a [f64],
+}
+
+impl PosedLinks for WithNew<'_> {
+    fn neighbours(&self, a: usize) -> Vec<usize> {
+        let mut out: Vec<usize> = self
+            .base
+            .adjacency
+            .get(&(a as NodeId))
+            .map_or_else(Vec::new, |v| v.iter().map(|&n| n as usize).collect());
+        for e in self.new {
+            if e.a as usize == a {
+                out.push(e.b as usize);
+            } else if e.b as usize == a {
+                out.push(e.a as usize);
+            }
+        }
+        out
+    }
+
+    fn link(&self, from: usize, to: usize) -> Option<(Option<RelativePose>, f64)> {
+        let key = (from.min(to) as NodeId, from.max(to) as NodeId);
+        let (pose, parallax) = match self.base.links.get(&key) {
+            Some(&(p, x)) => (p, x),
+            None => {
+                let i = self
+                    .new
+                    .iter()
+                    .position(|e| (e.a.min(e.b), e.a.max(e.b)) == key)?;
+                (
+                    verified_pose(&self.new[i]),
+                    self.parallax.get(i).copied().unwrap_or(0.0),
+                )
+            }
+        };
+        // Poses map the lower node to the higher.
+        let pose = pose.map(|p| if from < to { p } else { invert_pose(&p) });
+        Some((pose, parallax))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Unit, Vector3};
+
+    /// The pose from camera `a` to camera `b` (ground `(x, z)`, yaw about y).
+    fn relative(a: (f64, f64, f64), b: (f64, f64, f64)) -> RelativePose {
+        let ra = Rotation3::from_axis_angle(&Vector3::y_axis(), a.2);
+        let rb = Rotation3::from_axis_angle(&Vector3::y_axis(), b.2);
+        let (ca, cb) = (Vector3::new(a.0, 0.0, a.1), Vector3::new(b.0, 0.0, b.1));
+        RelativePose {
+            rotation: rb.inverse() * ra,
+            translation: Unit::new_normalize(rb.inverse() * (ca - cb)),
+        }
+    }
+
+    fn link(a: NodeId, b: NodeId, pose: RelativePose) -> EdgeRecord {
+        EdgeRecord {
+            a,
+            b,
+            similarity: 0.2,
+            tentative: 100,
+            inliers: 50,
+            outcome: Some(Outcome::Verified),
+            pose: Some(pose),
+            kind: EdgeKind::Pair,
+        }
+    }
+
+    /// A new node's weak link with a reversed translation is mended by the triangle of two
+    /// better-determined links; the strong new link is not judged by the weak one; a stored link
+    /// without parallax judges nothing.
+    #[test]
+    fn new_links_are_judged_by_the_triangles_of_better_links() {
+        let cams = [(0.0, 0.0, 0.1), (1.0, 0.8, -0.3), (2.0, 0.1, 0.4)];
+        let mut set = LinkSet::default();
+        set.insert(&link(0, 1, relative(cams[0], cams[1])), 50.0);
+        let truth_02 = relative(cams[0], cams[2]);
+        let mut reversed = truth_02;
+        reversed.translation = -reversed.translation;
+        let mut new = [link(1, 2, relative(cams[1], cams[2])), link(0, 2, reversed)];
+        let report = set.judge(&mut new, &[40.0, 4.0]);
+        assert_eq!(report.reversed, vec![(0, 2)]);
+        assert!(report.withdrawn.is_empty());
+        assert_eq!(report.checked, 1);
+        let mended = new[1].pose.unwrap();
+        assert!(mended.translation_error(&truth_02) < 1e-9);
+        assert_eq!(new[0].pose, Some(relative(cams[1], cams[2])));
+
+        // The same triangle with the first link loaded from a store (parallax unknown): no
+        // judgement.
+        let mut stored = LinkSet::default();
+        stored.insert(&link(0, 1, relative(cams[0], cams[1])), 0.0);
+        let mut new = [link(1, 2, relative(cams[1], cams[2])), link(0, 2, reversed)];
+        let report = stored.judge(&mut new, &[40.0, 4.0]);
+        assert_eq!(report, LoopReport::default());
+        assert_eq!(new[1].pose, Some(reversed));
     }
 }

@@ -16,8 +16,8 @@ use topomap_map::index::{fill, prepare_index};
 use topomap_map::map::cameras_of;
 use topomap_map::progress::Progress;
 use topomap_map::{BuildConfig, Map, MapStore, Pipeline, SqliteStore};
-use topomap_sim::floorplan::FloorPlan;
 use topomap_sim::covis::{DEFAULT_CELL, PatchSet};
+use topomap_sim::floorplan::FloorPlan;
 use topomap_sim::render::{RenderParams, default_panorama};
 use topomap_sim::survey::{SurveyPose, survey_poses};
 use topomap_sim::world::{Scene, World, WorldParams};
@@ -130,7 +130,10 @@ fn batch_build_links_only_images_that_share_a_surface_and_the_store_round_trips(
         let (pa, pb) = (&s.poses[a].pose, &s.poses[b].pose);
         let d = (pa.x - pb.x).hypot(pa.y - pb.y);
         let shared = s.patches[a].shared(&s.patches[b], 1);
-        assert!(shared > 0, "edge {a}–{b} ({d:.1} m) joins views that share no surface");
+        assert!(
+            shared > 0,
+            "edge {a}–{b} ({d:.1} m) joins views that share no surface"
+        );
     }
 
     let map = Map::load(&store).unwrap();

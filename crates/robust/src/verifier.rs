@@ -759,7 +759,10 @@ mod tests {
         let r = Rotation3::from_euler_angles(0.02, 0.3, -0.01);
         let t = Vector3::new(0.8, 0.1, 0.3);
         let point = |i: usize, on: bool| {
-            let (u, v) = ((i as f64 * 0.731).sin() * 2.0, (i as f64 * 1.37).cos() * 1.5);
+            let (u, v) = (
+                (i as f64 * 0.731).sin() * 2.0,
+                (i as f64 * 1.37).cos() * 1.5,
+            );
             let z = if on {
                 4.0
             } else {
@@ -792,7 +795,10 @@ mod tests {
         assert_eq!(out.n_inliers(), 100);
         assert!(out.log10_nfa.is_some_and(|x| x < -10.0), "{out:?}");
         let off = out.log10_nfa_off_plane.unwrap();
-        assert!(off >= 0.0, "four observations off the wall: log10 NFA {off}");
+        assert!(
+            off >= 0.0,
+            "four observations off the wall: log10 NFA {off}"
+        );
         let distinct = five_point().verify(&support(20, 1), 5).unwrap();
         let off = distinct.log10_nfa_off_plane.unwrap();
         assert!(off < -5.0, "twenty points off the wall: log10 NFA {off}");

@@ -123,7 +123,11 @@ fn main() -> ExitCode {
             let t = std::time::Instant::now();
             match run_online(&spec, &args.config) {
                 Ok(r) => {
-                    eprintln!("online {}  [{:.0} s]", r.markdown(), t.elapsed().as_secs_f64());
+                    eprintln!(
+                        "online {}  [{:.0} s]",
+                        r.markdown(),
+                        t.elapsed().as_secs_f64()
+                    );
                     online_rows.push(r);
                 }
                 Err(e) => {
