@@ -10,7 +10,9 @@ use petgraph::visit::EdgeRef;
 use topomap_graph::build::AppearanceGraph;
 use topomap_graph::cluster::{NormalizedCut, adjusted_rand_index};
 use topomap_map::build::{Extracted, build_batch};
-use topomap_map::evaluate::{EvalParams, GROSS_HEADING_ERROR, Truth, TruthPose, evaluate};
+use topomap_map::evaluate::{
+    EvalParams, Evaluation, GROSS_HEADING_ERROR, Truth, TruthPose, evaluate,
+};
 use topomap_map::progress::Progress;
 use topomap_map::{BuildConfig, Map, SqliteStore};
 use topomap_traits::{ClusterCount, Clusterer, Outcome, RelativePose, Result, wrap_angle};
@@ -32,6 +34,22 @@ pub struct CollectionTruth<'a> {
     pub covisible: Option<Box<dyn Fn(usize, usize) -> usize + Sync + 'a>>,
     /// The true relative pose from image `i` to image `j` and their distance in metres.
     pub relative: RelativeTruth<'a>,
+}
+
+impl CollectionTruth<'_> {
+    /// Whether images `a` and `b` lie in two different rooms that look alike.
+    pub fn look_alike(&self, a: usize, b: usize) -> bool {
+        match (
+            self.rooms.get(a).copied().flatten(),
+            self.rooms.get(b).copied().flatten(),
+        ) {
+            (Some(ra), Some(rb)) => self
+                .look_alike
+                .iter()
+                .any(|&(p, q)| (p, q) == (ra, rb) || (q, p) == (ra, rb)),
+            _ => false,
+        }
+    }
 }
 
 /// Patches two images must share to count as seeing the same place in the near-pair recall.
@@ -124,15 +142,13 @@ pub fn run_collection(
             crate::unrelated::quantiles(&mut good)
         );
     }
-    let alike = |a: usize, b: usize| match (truth.rooms[a], truth.rooms[b]) {
-        (Some(ra), Some(rb)) => truth
-            .look_alike
-            .iter()
-            .any(|&(p, q)| (p, q) == (ra, rb) || (q, p) == (ra, rb)),
-        _ => false,
-    };
     if !truth.look_alike.is_empty() {
-        row.look_alike_links = Some(edges.iter().filter(|&&(a, b)| alike(a, b)).count());
+        row.look_alike_links = Some(
+            edges
+                .iter()
+                .filter(|&&(a, b)| truth.look_alike(a, b))
+                .count(),
+        );
     }
 
     // Near pairs: one room, under 1.5 m apart, seeing the same surfaces.
@@ -187,19 +203,7 @@ pub fn run_collection(
             .filter_map(|(name, p)| p.clone().map(|p| (name.clone(), p)))
             .collect(),
     };
-    let ev = evaluate(
-        &map,
-        Some(&clustering.labels),
-        Some(&eval_truth),
-        &EvalParams {
-            localize: topomap_map::localize::LocalizeParams {
-                seed: config.seed,
-                ..Default::default()
-            },
-            ..EvalParams::default()
-        },
-        &quiet,
-    )?;
+    let ev = evaluate_map(&map, Some(&clustering.labels), &eval_truth, config.seed)?;
     row.loo_localization = Some(Count {
         hits: ev.loo_cds.localized,
         total: ev.loo_cds.total,
@@ -209,6 +213,31 @@ pub fn run_collection(
         total: c.total,
     });
     Ok(CollectionRun { row, graph })
+}
+
+/// The leave-one-out evaluations of `map` against `truth` (quietly), localization seeded by
+/// `seed`.
+///
+/// Errors: those of [`evaluate`].
+pub fn evaluate_map(
+    map: &Map,
+    labels: Option<&[u32]>,
+    truth: &Truth,
+    seed: u64,
+) -> Result<Evaluation> {
+    evaluate(
+        map,
+        labels,
+        Some(truth),
+        &EvalParams {
+            localize: topomap_map::localize::LocalizeParams {
+                seed,
+                ..Default::default()
+            },
+            ..EvalParams::default()
+        },
+        &Progress::new(true),
+    )
 }
 
 /// What the poses of a map's links are worth against the truth.

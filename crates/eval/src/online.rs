@@ -12,20 +12,19 @@
 //! - links are the map's pair links (its sequence links, `S = 0` odometry links between
 //!   consecutive nodes, are counted apart); false links, look-alike links, headings and pose
 //!   failures as in the batch table ([`crate::collection`]);
-//! - leave-one-out localization of the map's nodes ([`evaluate`]).
+//! - leave-one-out localization of the map's nodes ([`evaluate_map`]).
 
 use std::time::Instant;
 
 use serde::Serialize;
-use topomap_map::evaluate::{EvalParams, Truth, evaluate};
+use topomap_map::evaluate::Truth;
 use topomap_map::online::{FrameOutcome, OnlineBuilder};
-use topomap_map::progress::Progress;
 use topomap_map::{BuildConfig, EdgeKind, Map, MapStore, Pipeline, SqliteStore};
 use topomap_sim::landmarks::tour_poses;
 use topomap_sim::pose::Pose2;
 use topomap_traits::{FeatureSet, Outcome, Result};
 
-use crate::collection::{components, pose_measures};
+use crate::collection::{components, evaluate_map, pose_measures};
 use crate::row::Count;
 use crate::worlds::{WorldScene, WorldSpec, extract_rendered};
 
@@ -236,14 +235,12 @@ pub fn run_online(spec: &WorldSpec, config: &BuildConfig) -> Result<OnlineRow> {
         .filter(|&&(a, b, _)| covis(a, b) == 0)
         .count();
     if !truth.look_alike.is_empty() {
-        let alike = |a: usize, b: usize| match (truth.rooms[a], truth.rooms[b]) {
-            (Some(ra), Some(rb)) => truth
-                .look_alike
+        row.look_alike_links = Some(
+            pair_links
                 .iter()
-                .any(|&(p, q)| (p, q) == (ra, rb) || (q, p) == (ra, rb)),
-            _ => false,
-        };
-        row.look_alike_links = Some(pair_links.iter().filter(|&&(a, b, _)| alike(a, b)).count());
+                .filter(|&&(a, b, _)| truth.look_alike(a, b))
+                .count(),
+        );
     }
     row.components = components(row.nodes, &all);
     let pm = pose_measures(pair_links.iter().copied(), &truth.relative);
@@ -262,19 +259,7 @@ pub fn run_online(spec: &WorldSpec, config: &BuildConfig) -> Result<OnlineRow> {
             })
             .collect(),
     };
-    let ev = evaluate(
-        &map,
-        None,
-        Some(&eval_truth),
-        &EvalParams {
-            localize: topomap_map::localize::LocalizeParams {
-                seed: config.seed,
-                ..Default::default()
-            },
-            ..EvalParams::default()
-        },
-        &Progress::new(true),
-    )?;
+    let ev = evaluate_map(&map, None, &eval_truth, config.seed)?;
     row.loo_localization = Count {
         hits: ev.loo_cds.localized,
         total: ev.loo_cds.total,

@@ -134,6 +134,9 @@ impl WorldSpec {
     }
 }
 
+/// A rendered image and its name.
+pub type NamedImage = (String, topomap_traits::GrayImage);
+
 /// A world ready to be rendered: its building, the rooms that look alike, the two capture
 /// sessions and the camera.
 pub struct WorldScene {
@@ -215,7 +218,7 @@ impl WorldScene {
     pub fn render(
         &self,
         poses: &[(Pose2, usize, usize)],
-    ) -> Result<(Vec<(String, topomap_traits::GrayImage)>, Vec<PatchSet>)> {
+    ) -> Result<(Vec<NamedImage>, Vec<PatchSet>)> {
         let render = RenderParams {
             ground_truth: true,
             ..RenderParams::default()
@@ -294,7 +297,7 @@ impl WorldScene {
 /// Errors: [`ErrorKind::Degenerate`] naming the image.
 pub fn extract_rendered(
     name: &str,
-    images: Vec<(String, topomap_traits::GrayImage)>,
+    images: Vec<NamedImage>,
     spec_text: &str,
     pipeline: &Pipeline,
 ) -> Result<Vec<Extracted>> {

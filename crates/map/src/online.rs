@@ -654,17 +654,13 @@ impl PosedLinks for WithNew<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Rotation3, Unit, Vector3};
+    use topomap_sim::pose::Pose2;
 
-    /// The pose from camera `a` to camera `b` (ground `(x, z)`, yaw about y).
+    /// The true pose from camera `a` to camera `b` (ground `(x, y)`, heading).
     fn relative(a: (f64, f64, f64), b: (f64, f64, f64)) -> RelativePose {
-        let ra = Rotation3::from_axis_angle(&Vector3::y_axis(), a.2);
-        let rb = Rotation3::from_axis_angle(&Vector3::y_axis(), b.2);
-        let (ca, cb) = (Vector3::new(a.0, 0.0, a.1), Vector3::new(b.0, 0.0, b.1));
-        RelativePose {
-            rotation: rb.inverse() * ra,
-            translation: Unit::new_normalize(rb.inverse() * (ca - cb)),
-        }
+        Pose2::new(a.0, a.1, a.2)
+            .relative_pose_to(&Pose2::new(b.0, b.1, b.2))
+            .unwrap()
     }
 
     fn link(a: NodeId, b: NodeId, pose: RelativePose) -> EdgeRecord {
