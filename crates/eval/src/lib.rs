@@ -26,3 +26,30 @@ pub mod real;
 pub mod row;
 pub mod unrelated;
 pub mod worlds;
+
+/// `base` with the fields of the JSON object `patch` replaced (the harness's `--config`), checked.
+///
+/// Errors: a message naming `patch` when it is not a JSON object of `BuildConfig` fields or the
+/// result fails [`BuildConfig::check`](topomap_map::BuildConfig::check).
+pub fn patch_config(
+    base: &topomap_map::BuildConfig,
+    patch: &str,
+) -> std::result::Result<topomap_map::BuildConfig, String> {
+    let value: serde_json::Value =
+        serde_json::from_str(patch).map_err(|e| format!("--config {patch:?} is not JSON: {e}"))?;
+    let mut merged = serde_json::to_value(base).map_err(|e| e.to_string())?;
+    match (merged.as_object_mut(), value.as_object()) {
+        (Some(b), Some(p)) => {
+            for (k, v) in p {
+                b.insert(k.clone(), v.clone());
+            }
+        }
+        _ => return Err(format!("--config {patch:?} must be a JSON object")),
+    }
+    let config: topomap_map::BuildConfig =
+        serde_json::from_value(merged).map_err(|e| format!("--config {patch:?}: {e}"))?;
+    config
+        .check()
+        .map_err(|e| format!("--config {patch:?}: {e}"))?;
+    Ok(config)
+}

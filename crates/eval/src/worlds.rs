@@ -191,6 +191,33 @@ impl WorldScene {
         })
     }
 
+    /// The harness's survey of the world, `spec`'s seed and camera: a driven tour looking ahead
+    /// for pinhole cameras, a grid of panoramas otherwise; (pose, room, session), sessions
+    /// alternating, poses too close to that session's people dropped.
+    ///
+    /// Errors: the survey's (a plan without free space).
+    pub fn survey(&self, spec: &WorldSpec) -> Result<Vec<(Pose2, usize, usize)>> {
+        let plan = &self.plan;
+        let area: f64 = plan.rooms.iter().map(|r| r.area()).sum();
+        let poses: Vec<(Pose2, usize)> = match spec.camera {
+            CameraKind::Pinhole => {
+                let n = ((area / 1.2) as usize).clamp(100, 240);
+                let tour = tour_poses(plan, n, 0.4, 0.35, spec.seed)?;
+                tour.iter()
+                    .map(|&p| (p, plan.room_at(p.position()).unwrap_or(0)))
+                    .collect()
+            }
+            _ => {
+                let spacing = (area / 220.0).sqrt().max(1.0);
+                survey_poses(plan, spacing, 0.4, Some(spec.seed))?
+                    .into_iter()
+                    .map(|p| (p.pose, p.room))
+                    .collect()
+            }
+        };
+        Ok(self.free_poses(poses, false))
+    }
+
     /// Keeps the poses (with their room) farther than 0.35 m from the people of their session
     /// (session `i % 2` for the `i`-th pose, or session 0 for all when `one_session`).
     pub fn free_poses(
@@ -329,26 +356,7 @@ pub struct WorldRun {
 /// errors of [`run_collection`].
 pub fn run_world(spec: &WorldSpec, config: &BuildConfig) -> Result<WorldRun> {
     let scene = WorldScene::new(spec)?;
-    let plan = &scene.plan;
-    let area: f64 = plan.rooms.iter().map(|r| r.area()).sum();
-    let poses: Vec<(Pose2, usize)> = match spec.camera {
-        CameraKind::Pinhole => {
-            let n = ((area / 1.2) as usize).clamp(100, 240);
-            let tour = tour_poses(plan, n, 0.4, 0.35, spec.seed)?;
-            tour.iter()
-                .map(|&p| (p, plan.room_at(p.position()).unwrap_or(0)))
-                .collect()
-        }
-        _ => {
-            let spacing = (area / 220.0).sqrt().max(1.0);
-            survey_poses(plan, spacing, 0.4, Some(spec.seed))?
-                .into_iter()
-                .map(|p| (p.pose, p.room))
-                .collect()
-        }
-    };
-    // Session of each pose alternates; poses too close to that session's people are dropped.
-    let poses = scene.free_poses(poses, false);
+    let poses = scene.survey(spec)?;
     let (images, patches) = scene.render(&poses)?;
     let config = BuildConfig {
         camera: scene.spec_text.clone(),

@@ -77,21 +77,7 @@ fn parse() -> Result<Args, String> {
             "--out" => args.out = Some(PathBuf::from(value()?)),
             "--config" => {
                 let v = value()?;
-                let patch: serde_json::Value = serde_json::from_str(&v)
-                    .map_err(|e| format!("--config {v:?} is not JSON: {e}"))?;
-                let mut base = serde_json::to_value(&args.config).map_err(|e| e.to_string())?;
-                if let (Some(b), Some(p)) = (base.as_object_mut(), patch.as_object()) {
-                    for (k, v) in p {
-                        b.insert(k.clone(), v.clone());
-                    }
-                } else {
-                    return Err(format!("--config {v:?} must be a JSON object"));
-                }
-                args.config =
-                    serde_json::from_value(base).map_err(|e| format!("--config {v:?}: {e}"))?;
-                args.config
-                    .check()
-                    .map_err(|e| format!("--config {v:?}: {e}"))?;
+                args.config = topomap_eval::patch_config(&args.config, &v)?;
             }
             "-h" | "--help" => {
                 return Err("usage: fidelity [--worlds N] [--no-real] [--unrelated N] [--only TEXT] [--config JSON] [--online | --online-only] [--out DIR]".into());
