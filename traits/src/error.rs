@@ -27,6 +27,27 @@ pub enum ErrorKind {
     Unsupported,
     /// A requested item (image, node, file) does not exist.
     NotFound,
+    /// The resource is in use by someone else (a map another writer holds); trying again later
+    /// may succeed.
+    Busy,
+}
+
+impl ErrorKind {
+    /// A stable snake_case name for machine-readable reports (`"invalid_parameter"`,
+    /// `"corrupt_data"`, …).
+    pub fn name(&self) -> &'static str {
+        match self {
+            ErrorKind::TooFewSamples => "too_few_samples",
+            ErrorKind::Degenerate => "degenerate",
+            ErrorKind::NonFinite => "non_finite",
+            ErrorKind::InvalidParameter => "invalid_parameter",
+            ErrorKind::Io => "io",
+            ErrorKind::CorruptData => "corrupt_data",
+            ErrorKind::Unsupported => "unsupported",
+            ErrorKind::NotFound => "not_found",
+            ErrorKind::Busy => "busy",
+        }
+    }
 }
 
 impl fmt::Display for ErrorKind {
@@ -40,6 +61,7 @@ impl fmt::Display for ErrorKind {
             ErrorKind::CorruptData => "corrupt data",
             ErrorKind::Unsupported => "unsupported",
             ErrorKind::NotFound => "not found",
+            ErrorKind::Busy => "busy",
         };
         f.write_str(s)
     }
@@ -57,6 +79,7 @@ pub trait HasErrorKind {
 pub struct Error {
     kind: ErrorKind,
     message: String,
+    input: Option<String>,
     source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
 }
 
@@ -66,6 +89,7 @@ impl Error {
         Error {
             kind,
             message: message.into(),
+            input: None,
             source: None,
         }
     }
@@ -78,6 +102,7 @@ impl Error {
         Error {
             kind: err.kind(),
             message: err.to_string(),
+            input: None,
             source: Some(Box::new(err)),
         }
     }
@@ -106,6 +131,22 @@ impl Error {
     pub fn message(&self) -> &str {
         &self.message
     }
+
+    /// The same error, naming `input` as the bad input (a file path, a flag with its value, an
+    /// image name) for machine-readable reports; the message is unchanged. A later call replaces
+    /// an earlier one only when there was none (the innermost input wins).
+    pub fn with_input(mut self, input: impl Into<String>) -> Self {
+        if self.input.is_none() {
+            self.input = Some(input.into());
+        }
+        self
+    }
+
+    /// The bad input, if the code that raised or passed on the error named one
+    /// ([`Error::with_input`]).
+    pub fn input(&self) -> Option<&str> {
+        self.input.as_deref()
+    }
 }
 
 impl HasErrorKind for Error {
@@ -133,6 +174,7 @@ impl From<std::io::Error> for Error {
         Error {
             kind: ErrorKind::Io,
             message: e.to_string(),
+            input: None,
             source: Some(Box::new(e)),
         }
     }
@@ -150,6 +192,16 @@ mod tests {
         let e = Error::too_few("3 correspondences, need 5");
         assert_eq!(e.kind(), ErrorKind::TooFewSamples);
         assert_eq!(e.to_string(), "too few samples: 3 correspondences, need 5");
+    }
+
+    #[test]
+    fn the_innermost_input_is_kept() {
+        let e = Error::invalid("ratio 2")
+            .with_input("--ratio 2")
+            .with_input("build");
+        assert_eq!(e.input(), Some("--ratio 2"));
+        assert_eq!(e.kind().name(), "invalid_parameter");
+        assert_eq!(Error::invalid("x").input(), None);
     }
 
     #[test]

@@ -28,9 +28,10 @@ pub fn geometry_error(e: GeometryError) -> Error {
 pub fn parse_camera(arg: &str) -> Result<CameraSpec> {
     let path = Path::new(arg);
     if path.is_file() || arg.ends_with(".json") {
-        return parse_camera_file(path);
+        return parse_camera_file(path).map_err(|e| e.with_input(arg));
     }
-    arg.parse::<CameraSpec>().map_err(geometry_error)
+    arg.parse::<CameraSpec>()
+        .map_err(|e| geometry_error(e).with_input(arg))
 }
 
 fn parse_camera_file(path: &Path) -> Result<CameraSpec> {

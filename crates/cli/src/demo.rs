@@ -188,6 +188,16 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         ));
     }
     let map_path = out.join("map.sqlite");
+    if let Some(writer) = SqliteStore::writer_of(&map_path) {
+        return Err(Error::new(
+            ErrorKind::Busy,
+            format!(
+                "{} is being written by {writer}; choose another --out folder",
+                map_path.display()
+            ),
+        )
+        .with_input(out.display().to_string()));
+    }
     for suffix in ["", "-wal", "-shm"] {
         let p = PathBuf::from(format!("{}{suffix}", map_path.display()));
         if p.exists() {

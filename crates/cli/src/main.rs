@@ -3,7 +3,9 @@
 //!
 //! Every command prints human text, or one JSON object on stdout with `--json`. Errors go to
 //! stderr as `topomap: error: <message>` (naming the bad input) with exit code 1; usage errors
-//! (clap's) exit with 2. Maps are SQLite files (`topomap_map::SqliteStore`); node names are image
+//! (clap's: an unknown flag or name, a bad value) exit with 2. With `--json` an error is also one
+//! JSON object on stdout, `{"error": {"kind": …, "message": …, "input": …}}` (`kind` is
+//! `"usage"` for usage errors). Maps are SQLite files (`topomap_map::SqliteStore`); node names are image
 //! file names. Angles are radians, positions metres.
 
 pub mod camera_arg;
@@ -20,7 +22,7 @@ use clap::{Args, Parser, Subcommand};
 use serde_json::Value;
 use topomap_traits::Result;
 
-use crate::output::{Ctx, print_error, print_json};
+use crate::output::{Ctx, error_json, print_error, print_json};
 
 /// Topological maps from images: build, reduce, cluster, localize, plan, evaluate, export.
 #[derive(Debug, Parser)]
@@ -110,7 +112,30 @@ fn run(cli: &Cli) -> Result<Value> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind as K;
+            let usage = !matches!(e.kind(), K::DisplayHelp | K::DisplayVersion)
+                && !matches!(e.kind(), K::DisplayHelpOnMissingArgumentOrSubcommand);
+            // `--json` anywhere before a `--` (the parse failed, so the flag is read by hand).
+            let json = std::env::args()
+                .skip(1)
+                .take_while(|a| a != "--")
+                .any(|a| a == "--json");
+            if usage && json {
+                let text = e.render().to_string();
+                let message = text
+                    .lines()
+                    .find(|l| !l.trim().is_empty())
+                    .unwrap_or("usage error")
+                    .trim_start_matches("error: ")
+                    .to_string();
+                print_json(&error_json("usage", &message, None));
+            }
+            e.exit();
+        }
+    };
     match run(&cli) {
         Ok(value) => {
             if cli.json {
@@ -120,6 +145,13 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             print_error(&e);
+            if cli.json {
+                print_json(&error_json(
+                    topomap_traits::HasErrorKind::kind(&e).name(),
+                    e.message(),
+                    e.input(),
+                ));
+            }
             ExitCode::from(1)
         }
     }

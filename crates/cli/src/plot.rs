@@ -110,7 +110,8 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
 /// coloured by label, highlighted nodes larger and outlined, paths as coloured polylines with a
 /// legend below the drawing.
 ///
-/// Errors: `Io` naming the file when it cannot be written. Never panics on odd input (non-finite
+/// Written atomically ([`crate::output::write_atomic`]). Errors: `Io` naming the file when it
+/// cannot be written. Never panics on odd input (non-finite
 /// positions and out-of-range edges are skipped). Complexity O(nodes + edges + path points).
 pub fn write_svg(path: &Path, picture: &Picture<'_>) -> Result<()> {
     // Bounds over everything drawn.
@@ -156,11 +157,16 @@ pub fn write_svg(path: &Path, picture: &Picture<'_>) -> Result<()> {
         x0: MARGIN + 0.5 * (plot_w - span[0] * scale),
         y_bottom: TITLE_HEIGHT + MARGIN + plot_h - 0.5 * (plot_h - span[1] * scale),
     };
-    let root =
-        SVGBackend::new(path, (width.ceil() as u32, height.ceil() as u32)).into_drawing_area();
-    draw(&root, &frame, picture, height - legend_h - MARGIN * 0.5).map_err(|e| io_err(path, e))?;
-    root.present().map_err(|e| io_err(path, e))?;
-    Ok(())
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, (width.ceil() as u32, height.ceil() as u32))
+            .into_drawing_area();
+        draw(&root, &frame, picture, height - legend_h - MARGIN * 0.5)
+            .map_err(|e| io_err(path, e))?;
+        root.present().map_err(|e| io_err(path, e))?;
+    }
+    // Whole or not at all: a full disk or a kill never leaves half a picture.
+    crate::output::write_atomic(path, text.as_bytes()).map_err(|e| io_err(path, e))
 }
 
 type DrawResult = std::result::Result<(), DrawingAreaErrorKind<std::io::Error>>;

@@ -62,10 +62,11 @@ pub const CLUSTERER_NAMES: [&str; 2] = ["ncut-recursive", "ncut-kway"];
 /// Registry names of the planners.
 pub const PLANNER_NAMES: [&str; 3] = ["dijkstra", "bfs", "hierarchical"];
 
-/// The `NotFound` error of an unknown registry name, listing the known ones.
-pub(crate) fn not_found(kind: &str, name: &str, known: &[&str]) -> Error {
+/// The error of an unknown registry name (`InvalidParameter`: a bad name is a bad parameter, as
+/// for the verifiers), listing the known ones.
+pub(crate) fn unknown_name(kind: &str, name: &str, known: &[&str]) -> Error {
     Error::new(
-        ErrorKind::NotFound,
+        ErrorKind::InvalidParameter,
         format!("unknown {kind} {name:?}; known: {known:?}"),
     )
 }
@@ -75,7 +76,7 @@ pub(crate) fn not_found(kind: &str, name: &str, known: &[&str]) -> Error {
 /// `gk-second` ([`GuhaKhullerSecond`]), `greedy-weighted` ([`GreedyWeighted`]), `exact`
 /// ([`ExactCds`], components of at most 30 nodes).
 ///
-/// Errors: [`ErrorKind::NotFound`] for an unknown name (the message lists [`REDUCER_NAMES`]).
+/// Errors: [`ErrorKind::InvalidParameter`] for an unknown name (the message lists [`REDUCER_NAMES`]).
 pub fn reducer_by_name(name: &str) -> Result<DynReducer> {
     Ok(match name {
         "greedy" => Box::new(GreedyCds::default()),
@@ -84,19 +85,19 @@ pub fn reducer_by_name(name: &str) -> Result<DynReducer> {
         "gk-second" => Box::new(GuhaKhullerSecond::default()),
         "greedy-weighted" => Box::new(GreedyWeighted::default()),
         "exact" => Box::new(ExactCds::default()),
-        _ => return Err(not_found("reducer", name, &REDUCER_NAMES)),
+        _ => return Err(unknown_name("reducer", name, &REDUCER_NAMES)),
     })
 }
 
 /// The clusterer called `name`: `ncut-recursive` ([`NormalizedCut::recursive`]) or `ncut-kway`
 /// ([`NormalizedCut::kway`]), default parameters.
 ///
-/// Errors: [`ErrorKind::NotFound`] for an unknown name (the message lists [`CLUSTERER_NAMES`]).
+/// Errors: [`ErrorKind::InvalidParameter`] for an unknown name (the message lists [`CLUSTERER_NAMES`]).
 pub fn clusterer_by_name(name: &str) -> Result<DynClusterer> {
     Ok(match name {
         "ncut-recursive" => Box::new(NormalizedCut::recursive()),
         "ncut-kway" => Box::new(NormalizedCut::kway()),
-        _ => return Err(not_found("clusterer", name, &CLUSTERER_NAMES)),
+        _ => return Err(unknown_name("clusterer", name, &CLUSTERER_NAMES)),
     })
 }
 
@@ -104,13 +105,13 @@ pub fn clusterer_by_name(name: &str) -> Result<DynClusterer> {
 /// `bfs` ([`Bfs`], the image-collections paper's hop count) or `hierarchical`
 /// ([`Hierarchical::new`] with [`HierParams::default`], cost `1/S`).
 ///
-/// Errors: [`ErrorKind::NotFound`] for an unknown name (the message lists [`PLANNER_NAMES`]).
+/// Errors: [`ErrorKind::InvalidParameter`] for an unknown name (the message lists [`PLANNER_NAMES`]).
 pub fn planner_by_name(name: &str) -> Result<DynPlanner> {
     Ok(match name {
         "dijkstra" => Box::new(Dijkstra::new()),
         "bfs" => Box::new(Bfs),
         "hierarchical" => Box::new(Hierarchical::new(HierParams::default())),
-        _ => return Err(not_found("planner", name, &PLANNER_NAMES)),
+        _ => return Err(unknown_name("planner", name, &PLANNER_NAMES)),
     })
 }
 
@@ -175,15 +176,15 @@ mod tests {
     }
 
     #[test]
-    fn unknown_names_are_not_found_and_list_the_known_ones() {
+    fn unknown_names_are_invalid_and_list_the_known_ones() {
         let e = reducer_by_name("greedy2").err().unwrap();
-        assert_eq!(e.kind(), ErrorKind::NotFound);
+        assert_eq!(e.kind(), ErrorKind::InvalidParameter);
         assert!(e.to_string().contains("gk-second"));
         let e = clusterer_by_name("kmeans").err().unwrap();
-        assert_eq!(e.kind(), ErrorKind::NotFound);
+        assert_eq!(e.kind(), ErrorKind::InvalidParameter);
         assert!(e.to_string().contains("ncut-kway"));
         let e = planner_by_name("astar").err().unwrap();
-        assert_eq!(e.kind(), ErrorKind::NotFound);
+        assert_eq!(e.kind(), ErrorKind::InvalidParameter);
         assert!(e.to_string().contains("hierarchical"));
     }
 }

@@ -65,7 +65,8 @@ pub const SIMILARITY_NAMES: [&str; 6] = [
 
 /// The measure called `name` (see [`SIMILARITY_NAMES`]) with its default parameters.
 ///
-/// Errors: [`ErrorKind::NotFound`](topomap_traits::ErrorKind::NotFound) for an unknown name.
+/// Errors: [`ErrorKind::InvalidParameter`](topomap_traits::ErrorKind::InvalidParameter) for an
+/// unknown name.
 pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
     match name {
         "binary" => Ok(Box::new(Binary)),
@@ -74,7 +75,7 @@ pub fn similarity_by_name(name: &str) -> Result<Box<dyn Similarity>> {
         "appearance" => Ok(Box::new(Appearance::default())),
         "a-contrario" => Ok(Box::new(Significant::default())),
         "a-contrario-spread" => Ok(Box::new(Significant::spread())),
-        _ => Err(crate::registry::not_found(
+        _ => Err(crate::registry::unknown_name(
             "similarity",
             name,
             &SIMILARITY_NAMES,
@@ -411,7 +412,10 @@ mod tests {
             assert_eq!(s.name(), n);
         }
         let e = similarity_by_name("nope").unwrap_err();
-        assert_eq!(topomap_traits::HasErrorKind::kind(&e), ErrorKind::NotFound);
+        assert_eq!(
+            topomap_traits::HasErrorKind::kind(&e),
+            ErrorKind::InvalidParameter
+        );
         assert!(similarity_by_name("binary").unwrap().needs_sigma_global());
         assert!(
             !similarity_by_name("inlier-ratio")

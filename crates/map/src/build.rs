@@ -84,10 +84,16 @@ pub struct BuildSummary {
 /// file name. Errors: a missing or unreadable directory (`Io`, naming it).
 pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
     let io = |e: std::io::Error| {
+        let kind = if e.kind() == std::io::ErrorKind::NotFound {
+            ErrorKind::NotFound
+        } else {
+            ErrorKind::Io
+        };
         Error::new(
-            ErrorKind::Io,
+            kind,
             format!("cannot read image folder {}: {e}", dir.display()),
         )
+        .with_input(dir.display().to_string())
     };
     let mut out = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io)? {
@@ -406,14 +412,13 @@ pub fn build_batch(
             features: &e.features,
         })
         .collect();
-    store.add_images(&new)?;
-    store.put_edges(&edges)?;
     let stored = BuildConfig {
         sigma_global: graph.sigma_global,
         online: false,
         ..config.clone()
     };
-    store.set_meta(CONFIG_KEY, &stored.to_json())?;
+    // One transaction: a reader or a crash sees no images or the finished map.
+    store.add_map(&new, &edges, &[(CONFIG_KEY, &stored.to_json())])?;
     let summary = BuildSummary {
         images: store.image_count()?,
         edges: edges.len(),

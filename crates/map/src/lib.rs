@@ -5,7 +5,9 @@
 //!
 //! - [`store`]: the [`MapStore`] trait and what a map holds;
 //!   [`sqlite`]: the SQLite file backend (WAL mode, one transaction per insertion, schema
-//!   versions with migrations).
+//!   versions with migrations; one writer at a time — a second is refused with
+//!   [`ErrorKind::Busy`](topomap_traits::ErrorKind::Busy) naming the process that holds the map —
+//!   and any number of readers).
 //! - [`config`]: the [`BuildConfig`] stored in every map and the
 //!   [`Pipeline`] of components it names.
 //! - [`build`]: batch building from an unordered image collection; [`online`]: the
@@ -30,6 +32,7 @@ pub mod online;
 pub mod progress;
 pub mod sqlite;
 pub mod store;
+mod writer_lock;
 
 pub use config::{BuildConfig, Pipeline};
 pub use map::Map;

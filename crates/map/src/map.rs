@@ -43,16 +43,32 @@ impl std::fmt::Debug for Map {
 impl Map {
     /// Loads everything from `store` (the index from its blob, or rebuilt from the features).
     ///
-    /// Errors: a store without a build config or with undecodable data (`CorruptData`), store
-    /// errors.
+    /// Errors: a store without a build config (`Busy` while a writer is building it,
+    /// `CorruptData` otherwise) or with undecodable data (`CorruptData`), store errors.
     ///
     /// Complexity: decoding every feature set and refilling the index (one quantization per
     /// stored descriptor).
     pub fn load(store: &dyn MapStore) -> Result<Map> {
         let corrupt = |m: String| Error::new(ErrorKind::CorruptData, m);
-        let text = store
-            .meta(CONFIG_KEY)?
-            .ok_or_else(|| corrupt("the map has no build config (an unfinished build?)".into()))?;
+        let text = match store.meta(CONFIG_KEY)? {
+            Some(text) => text,
+            None => {
+                return Err(match store.writer() {
+                    Some(w) => Error::new(
+                        ErrorKind::Busy,
+                        format!(
+                            "the map is being built ({w}) and holds no build config yet; try \
+                             again when the build has finished"
+                        ),
+                    ),
+                    None => corrupt(
+                        "the map has no build config (a build that was stopped before it \
+                         finished?)"
+                            .into(),
+                    ),
+                });
+            }
+        };
         let config = BuildConfig::from_json(&text)?;
         let pipeline = Pipeline::new(&config).map_err(|e| {
             corrupt(format!(

@@ -79,6 +79,8 @@ use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionB
 use topomap_features::serialize;
 use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Outcome, RelativePose, Result};
 
+use crate::writer_lock::FileGuard;
+
 use crate::store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId, SCHEMA_VERSION};
 
 /// The `PRAGMA application_id` of every topomap map file: the bytes `b"TMAP"` as a big-endian
@@ -251,6 +253,9 @@ pub struct SqliteStore {
     /// The file, for messages (`:memory:` for in-memory maps).
     label: String,
     read_only: bool,
+    /// The store's registration with its file (the writer lock when writable); `None` in memory.
+    /// Declared after `conn`, so dropped after the connection is closed.
+    _file: Option<FileGuard>,
 }
 
 /// How [`SqliteStore::open_with`] treats the file.
@@ -288,6 +293,9 @@ impl SqliteStore {
         }
         match Self::open_with(path, Mode::ReadWrite) {
             Ok(store) => Ok(store),
+            // Another writer (`open_or_create` of another process) took the new file first: it
+            // is theirs now.
+            Err(e) if e.kind() == ErrorKind::Busy => Err(e),
             Err(e) => {
                 // The file is ours and holds nothing committed: do not leave an empty map behind.
                 let _ = std::fs::remove_file(path);
@@ -343,6 +351,7 @@ impl SqliteStore {
             conn,
             label,
             read_only: false,
+            _file: None,
         };
         store.configure(false)?;
         store.migrate(0)?;
@@ -420,10 +429,22 @@ impl SqliteStore {
     ///
     /// Errors: `Io` if SQLite cannot close the file cleanly (committed data is safe either way).
     pub fn close(self) -> Result<()> {
-        let label = self.label;
-        self.conn
+        let SqliteStore {
+            conn, label, _file, ..
+        } = self;
+        let closed = conn
             .close()
-            .map_err(|(_, e)| sql_err(&label, "cannot close", e))
+            .map_err(|(_, e)| sql_err(&label, "cannot close", e));
+        // The writer lock goes after the connection.
+        drop(_file);
+        closed
+    }
+
+    /// Whether another process (or another store of this one) is writing the map file `path`
+    /// now, described for a message (`process 1234 (topomap build …)`); `None` when nobody holds
+    /// its writer lock. Readers use it to tell a map under construction from a damaged one.
+    pub fn writer_of(path: &Path) -> Option<String> {
+        crate::writer_lock::writer_of(path).map(crate::writer_lock::describe_writer)
     }
 
     fn open_with(path: &Path, mode: Mode) -> Result<SqliteStore> {
@@ -443,6 +464,11 @@ impl SqliteStore {
             }
             Err(e) => return Err(Error::new(ErrorKind::Io, format!("map {label}: {e}"))),
         }
+        // One writer at a time: refused before the file is touched.
+        let guard = match mode {
+            Mode::ReadWrite => FileGuard::writer(path)?,
+            Mode::ReadOnly => FileGuard::reader(path)?,
+        };
         // No SQLITE_OPEN_CREATE (the file exists) and no SQLITE_OPEN_URI (a path is a path).
         let flags = match mode {
             Mode::ReadWrite => OpenFlags::SQLITE_OPEN_READ_WRITE,
@@ -454,6 +480,7 @@ impl SqliteStore {
             conn,
             label,
             read_only: mode == Mode::ReadOnly,
+            _file: Some(guard),
         };
         store
             .conn
@@ -522,6 +549,15 @@ impl SqliteStore {
         if app_id != APPLICATION_ID {
             if app_id == 0 && version == 0 && n_objects == 0 {
                 if mode == Mode::ReadOnly {
+                    if let Some(writer) = Self::writer_of(Path::new(label)) {
+                        return Err(Error::new(
+                            ErrorKind::Busy,
+                            format!(
+                                "map {label}: a build in progress ({writer}) has not stored \
+                                 anything yet; try again when it has"
+                            ),
+                        ));
+                    }
                     return Err(Error::new(
                         ErrorKind::CorruptData,
                         format!("map {label}: an empty SQLite database, not a topomap map"),
@@ -1099,6 +1135,14 @@ impl MapStore for SqliteStore {
         "sqlite"
     }
 
+    fn writer(&self) -> Option<String> {
+        if self._file.is_none() || !self.read_only {
+            // In memory, or this store is the writer.
+            return None;
+        }
+        Self::writer_of(Path::new(&self.label))
+    }
+
     fn schema_version(&self) -> Result<u32> {
         let v: i64 = self
             .conn
@@ -1154,6 +1198,44 @@ impl MapStore for SqliteStore {
         let ids = insert_images(&tx, label, first, images)?;
         tx.commit()
             .map_err(|e| sql_err(label, "cannot commit images", e))?;
+        Ok(ids)
+    }
+
+    fn add_map(
+        &mut self,
+        images: &[NewImage<'_>],
+        edges: &[EdgeRecord],
+        meta: &[(&str, &str)],
+    ) -> Result<Vec<NodeId>> {
+        self.check_writable("add a map")?;
+        let label = self.label.as_str();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, "cannot begin a transaction", e))?;
+        let first = Self::next_id(&tx, label)?;
+        if first > 0 {
+            return Err(Error::invalid(format!(
+                "map {label}: already holds {first} images; a batch map goes into an empty one"
+            )));
+        }
+        let n = u32::try_from(images.len())
+            .map_err(|_| Error::invalid(format!("map {label}: too many images")))?;
+        for e in edges {
+            validate_edge(label, e, n)?;
+        }
+        let ids = insert_images(&tx, label, 0, images)?;
+        insert_edges(&tx, label, edges)?;
+        for (key, value) in meta {
+            tx.execute(
+                "INSERT INTO meta (key, value) VALUES (?1, ?2)
+                 ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+                params![key, value],
+            )
+            .map_err(|e| sql_err(label, &format!("cannot set `{key}`"), e))?;
+        }
+        tx.commit()
+            .map_err(|e| sql_err(label, "cannot commit the map", e))?;
         Ok(ids)
     }
 

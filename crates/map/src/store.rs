@@ -106,6 +106,32 @@ pub trait MapStore: Send {
     /// Inserts or replaces edges (keyed by `(a, b)`), in one transaction.
     fn put_edges(&mut self, edges: &[EdgeRecord]) -> Result<()>;
 
+    /// A whole batch map into an empty store: the images (ids `0, 1, …` in order), the edges
+    /// between them and the meta values, so that a reader (or a crash) sees either no images or
+    /// the finished map. Backends should do it in one transaction (the SQLite store does); this
+    /// default runs the three steps one after another.
+    ///
+    /// Errors: `InvalidParameter` when the store already holds images; those of the steps.
+    fn add_map(
+        &mut self,
+        images: &[NewImage<'_>],
+        edges: &[EdgeRecord],
+        meta: &[(&str, &str)],
+    ) -> Result<Vec<NodeId>> {
+        let n = self.image_count()?;
+        if n > 0 {
+            return Err(topomap_traits::Error::invalid(format!(
+                "the map already holds {n} images; a batch map goes into an empty one"
+            )));
+        }
+        let ids = self.add_images(images)?;
+        self.put_edges(edges)?;
+        for (k, v) in meta {
+            self.set_meta(k, v)?;
+        }
+        Ok(ids)
+    }
+
     /// Number of images.
     fn image_count(&self) -> Result<usize>;
     /// All images, by id.
@@ -134,4 +160,11 @@ pub trait MapStore: Send {
     fn set_meta(&mut self, key: &str, value: &str) -> Result<()>;
     /// The text value of `key`, if set.
     fn meta(&self, key: &str) -> Result<Option<String>>;
+
+    /// Who else is writing this map now, described for a message (`process 1234 (topomap build
+    /// …)`), where the backend can tell; `None` when nobody is (or the backend cannot say). Lets a
+    /// reader tell a map under construction from a damaged one.
+    fn writer(&self) -> Option<String> {
+        None
+    }
 }

@@ -1,7 +1,7 @@
 //! `topomap build`: a map from an image folder, batch (unordered collection) or `--online`
 //! (a sequence, frame by frame, crash-safe).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args;
@@ -17,7 +17,7 @@ use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
 use crate::camera_arg::parse_camera;
 use crate::commands::common::context;
-use crate::output::Ctx;
+use crate::output::{Ctx, print_json};
 
 /// Frames the online vocabulary is trained on (at most).
 pub const ONLINE_TRAINING_FRAMES: usize = 32;
@@ -72,7 +72,8 @@ pub struct BuildArgs {
     /// previous one and to every node it verified with. One line per frame is printed as it is stored; every frame is one
     /// transaction, so a killed build keeps every frame reported. The vocabulary of a new map is
     /// trained on the first min(n, 32) frames. Frames whose name is already in the map are
-    /// skipped (continuing a build).
+    /// skipped (continuing a build). With `--json`, one line `{"frame": …}` per frame as it is
+    /// stored, then the summary object as the last line.
     #[arg(long)]
     pub online: bool,
     /// With `--online`: a frame matches a map node only when their similarity is at least S
@@ -112,6 +113,45 @@ impl BuildArgs {
     }
 }
 
+/// Checks the `--map` path before any work: an existing path must be a file; a new one needs an
+/// existing folder to be created in.
+fn check_map_path(map: &Path) -> Result<()> {
+    let name = map.display().to_string();
+    let bad = |kind, msg: String| Err(Error::new(kind, msg).with_input(name.clone()));
+    if map.is_dir() {
+        return bad(
+            ErrorKind::InvalidParameter,
+            format!("map {name} is a directory, not a map file"),
+        );
+    }
+    if !map.exists() {
+        let parent = match map.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        if !parent.is_dir() {
+            return bad(
+                ErrorKind::NotFound,
+                format!(
+                    "map {name}: folder {} does not exist (create it first)",
+                    parent.display()
+                ),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Removes a map file this run created and its SQLite sidecars (`-wal`, `-shm`).
+fn remove_map_files(map: &Path) {
+    let _ = std::fs::remove_file(map);
+    for suffix in ["-wal", "-shm"] {
+        let mut p = map.as_os_str().to_owned();
+        p.push(suffix);
+        let _ = std::fs::remove_file(PathBuf::from(p));
+    }
+}
+
 fn report_skipped(ctx: &Ctx, skipped: &[Skipped]) {
     for s in skipped {
         ctx.say(format!("skipped {}: {}", s.name, s.reason));
@@ -123,7 +163,8 @@ pub fn run(args: &BuildArgs, ctx: &Ctx) -> Result<Value> {
     let spec = parse_camera(&args.camera)?;
     let config = args.config(spec.to_string());
     let pipeline = config.pipeline()?;
-    let paths = list_images(&args.images)?;
+    let paths =
+        list_images(&args.images).map_err(|e| e.with_input(args.images.display().to_string()))?;
     if paths.is_empty() {
         return Err(Error::new(
             ErrorKind::NotFound,
@@ -148,7 +189,9 @@ fn run_batch(
 ) -> Result<Value> {
     let map_name = args.map.display().to_string();
     let t = Instant::now();
-    // Refuse a map that already holds images before any work (and before creating a file).
+    // Refuse a map that already holds images, is written by another build, or cannot be created,
+    // before any work (and before creating a file).
+    check_map_path(&args.map)?;
     if args.map.exists() {
         let store = SqliteStore::open_read_only(&args.map)
             .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
@@ -160,24 +203,60 @@ fn run_batch(
                     "map {map_name} already holds {n} images; a batch build needs a new map file \
                      (use --online to add images to an online map)"
                 ),
-            ));
+            )
+            .with_input(map_name.clone()));
+        }
+        if let Some(writer) = SqliteStore::writer_of(&args.map) {
+            return Err(Error::new(
+                ErrorKind::Busy,
+                format!("map {map_name}: in use by another writer, {writer}"),
+            )
+            .with_input(map_name.clone()));
         }
     }
     let (extracted, mut skipped) = extract_images(paths, &config.camera, pipeline, progress);
     report_skipped(ctx, &skipped);
-    if extracted.is_empty() {
+    if extracted.len() < 2 {
         return Err(Error::new(
-            ErrorKind::NotFound,
+            ErrorKind::TooFewSamples,
             format!(
-                "no readable images in {} ({} skipped)",
+                "{} readable image(s) in {} ({} skipped); a batch map needs at least 2",
+                extracted.len(),
                 args.images.display(),
                 skipped.len()
             ),
-        ));
+        )
+        .with_input(args.images.display().to_string()));
     }
-    let mut store = SqliteStore::open_or_create(&args.map)
+    // Whether this run made the file (and may remove it on failure): only when its own
+    // `create` succeeded, never when another run made it first.
+    let (mut store, created) = match SqliteStore::create(&args.map) {
+        Ok(store) => (store, true),
+        Err(e) if e.kind() == ErrorKind::InvalidParameter && args.map.is_file() => (
+            SqliteStore::open(&args.map)
+                .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?,
+            false,
+        ),
+        Err(e) => return Err(context(e, &format!("map {map_name}"), &map_name)),
+    };
+    let built = build_batch(&mut store, extracted, config, progress)
+        .map_err(|e| context(e, &format!("map {map_name}"), &map_name));
+    let built = match built {
+        Ok(b) => b,
+        Err(e) => {
+            if created {
+                // The file is this build's and holds no finished map: do not leave it behind
+                // (removed while this build still holds the writer lock).
+                remove_map_files(&args.map);
+                drop(store);
+            }
+            return Err(e);
+        }
+    };
+    store
+        .close()
         .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
-    let (mut summary, _graph) = build_batch(&mut store, extracted, config, progress)?;
+    let (mut summary, _graph) = built;
     skipped.append(&mut summary.skipped);
     let seconds = t.elapsed().as_secs_f64();
     ctx.say(format!(
@@ -208,6 +287,7 @@ fn run_online(
 ) -> Result<Value> {
     let map_name = args.map.display().to_string();
     let t = Instant::now();
+    check_map_path(&args.map)?;
     let mut store = SqliteStore::open_or_create(&args.map)
         .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
     // Continuing: only an online map, with its stored config; frames already in it are skipped.
@@ -335,6 +415,13 @@ fn push_frame(
                 json!({"name": frame.name, "outcome": "matched", "node": node,
                 "similarity": similarity, "linked": linked_from}),
             );
+        }
+    }
+    if ctx.json {
+        // One line per frame as it is stored, so that a killed run leaves a record; the summary
+        // object is the last line.
+        if let Some(last) = frames.last() {
+            print_json(&json!({ "frame": last }));
         }
     }
     Ok(())

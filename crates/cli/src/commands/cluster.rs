@@ -30,7 +30,8 @@ pub struct ClusterArgs {
     #[arg(long)]
     pub auto: bool,
     /// Clusterer: ncut-recursive, ncut-kway.
-    #[arg(long, default_value = "ncut-recursive")]
+    #[arg(long, default_value = "ncut-recursive",
+        value_parser = clap::builder::PossibleValuesParser::new(crate::registry::CLUSTERER_NAMES))]
     pub clusterer: String,
     /// Seed of the clustering.
     #[arg(long, default_value_t = 0)]

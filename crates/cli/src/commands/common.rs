@@ -13,12 +13,23 @@ use topomap_traits::{Error, ErrorKind, FeatureExtractor, FeatureSet, HasErrorKin
 use crate::registry::SimGraph;
 
 /// `e` with `prefix: ` in front of its message (kind kept), unless the message already names
-/// `prefix`'s subject (`subject` is looked for in the message).
+/// `prefix`'s subject (`subject` is looked for in the message); `subject` becomes the error's
+/// [input](Error::input) unless it names one already.
 pub fn context(e: Error, prefix: &str, subject: &str) -> Error {
-    if !subject.is_empty() && e.message().contains(subject) {
+    let out = if !subject.is_empty() && e.message().contains(subject) {
         e
     } else {
-        Error::new(e.kind(), format!("{prefix}: {}", e.message()))
+        let inner = e.input().map(str::to_owned);
+        let out = Error::new(e.kind(), format!("{prefix}: {}", e.message()));
+        match inner {
+            Some(i) => out.with_input(i),
+            None => out,
+        }
+    };
+    if subject.is_empty() {
+        out
+    } else {
+        out.with_input(subject)
     }
 }
 
@@ -27,7 +38,8 @@ fn check_exists(path: &Path) -> Result<()> {
         return Err(Error::new(
             ErrorKind::NotFound,
             format!("map file {} does not exist", path.display()),
-        ));
+        )
+        .with_input(path.display().to_string()));
     }
     Ok(())
 }
@@ -37,6 +49,12 @@ pub fn open_read(path: &Path) -> Result<SqliteStore> {
     check_exists(path)?;
     let name = path.display().to_string();
     SqliteStore::open_read_only(path).map_err(|e| context(e, &format!("map {name}"), &name))
+}
+
+/// The map of `store` (read from `path`) loaded for queries; errors name the file.
+pub fn load_map(store: &SqliteStore, path: &Path) -> Result<topomap_map::Map> {
+    let name = path.display().to_string();
+    topomap_map::Map::load(store).map_err(|e| context(e, &format!("map {name}"), &name))
 }
 
 /// Opens the map at `path` for reading and writing. Errors as [`open_read`].
@@ -66,6 +84,7 @@ pub fn node_named(images: &[ImageRecord], name: &str, map: &Path) -> Result<Node
                 ErrorKind::NotFound,
                 format!("no image named '{name}' in map {}", map.display()),
             )
+            .with_input(name)
         })
 }
 

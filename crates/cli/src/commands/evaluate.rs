@@ -6,10 +6,10 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
+use topomap_map::MapStore;
 use topomap_map::evaluate::{EvalParams, Truth, evaluate};
 use topomap_map::localize::LocalizeParams;
 use topomap_map::progress::Progress;
-use topomap_map::{Map, MapStore};
 use topomap_traits::Result;
 
 use crate::commands::cluster::CLUSTERS_KEY;
@@ -43,7 +43,7 @@ pub fn run(args: &EvaluateArgs, ctx: &Ctx) -> Result<Value> {
     reducer_by_name(&args.reducer)?;
     let truth = args.truth.as_deref().map(Truth::load).transpose()?;
     let store = open_read(&args.map)?;
-    let map = Map::load(&store)?;
+    let map = crate::commands::common::load_map(&store, &args.map)?;
     let labels = full_labels(store.places(CLUSTERS_KEY)?, map.len());
     let params = EvalParams {
         reducer: args.reducer.clone(),

@@ -15,7 +15,7 @@ use topomap_traits::{Error, ErrorKind, HasErrorKind, Result};
 use crate::commands::cluster::CLUSTERS_KEY;
 use crate::commands::common::{full_labels, open_read, similarity_graph};
 use crate::commands::reduce::CDS_KEY;
-use crate::output::Ctx;
+use crate::output::{Ctx, OutputKind, check_output};
 use crate::plot::{Picture, spring_layout, write_svg};
 
 /// Options of `topomap export`.
@@ -37,10 +37,22 @@ pub struct ExportArgs {
     /// Seed of the layout (without truth).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Overwrite an existing `--svg` file even when it is not an SVG picture (never the map or
+    /// another input).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Runs `topomap export`.
 pub fn run(args: &ExportArgs, ctx: &Ctx) -> Result<Value> {
+    let mut inputs = vec![("map", args.map.as_path())];
+    if let Some(t) = &args.truth {
+        inputs.push(("truth file", t.as_path()));
+    }
+    if let Some(p) = &args.plan {
+        inputs.push(("floor plan", p.as_path()));
+    }
+    check_output("--svg", &args.svg, OutputKind::Svg, &inputs, args.force)?;
     let truth = args.truth.as_deref().map(Truth::load).transpose()?;
     let walls: Vec<[[f64; 2]; 2]> = match &args.plan {
         Some(file) => {

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
+use topomap_map::MapStore;
 use topomap_map::localize::{LocalizeParams, localize};
-use topomap_map::{Map, MapStore};
 use topomap_traits::{Error, ErrorKind, Result};
 
 use crate::camera_arg::parse_camera;
@@ -53,7 +53,7 @@ pub fn run(args: &LocalizeArgs, ctx: &Ctx) -> Result<Value> {
     } else {
         None
     };
-    let map = Map::load(&store)?;
+    let map = crate::commands::common::load_map(&store, &args.map)?;
     let labels = full_labels(store.places(CLUSTERS_KEY)?, map.len());
     let spec = match &args.camera {
         Some(c) => parse_camera(c)?,

@@ -24,7 +24,8 @@ pub struct PlanArgs {
     #[arg(long)]
     pub to: String,
     /// Planner: dijkstra (cost 1/S), bfs (hops), hierarchical.
-    #[arg(long, default_value = "dijkstra")]
+    #[arg(long, default_value = "dijkstra",
+        value_parser = clap::builder::PossibleValuesParser::new(crate::registry::PLANNER_NAMES))]
     pub planner: String,
 }
 

@@ -22,7 +22,8 @@ pub struct ReduceArgs {
     #[arg(long)]
     pub map: PathBuf,
     /// Reducer: greedy, greedy-pruned, gk-pairs, gk-second, greedy-weighted, exact.
-    #[arg(long, default_value = "greedy-pruned")]
+    #[arg(long, default_value = "greedy-pruned",
+        value_parser = clap::builder::PossibleValuesParser::new(crate::registry::REDUCER_NAMES))]
     pub reducer: String,
 }
 

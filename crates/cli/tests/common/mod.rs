@@ -142,8 +142,14 @@ pub fn topomap_json(args: &[&str]) -> serde_json::Value {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8(out.stdout).unwrap();
-    assert_eq!(text.trim().lines().count(), 1, "one JSON line: {text}");
-    serde_json::from_str(&text).unwrap()
+    let lines: Vec<&str> = text.trim().lines().collect();
+    // One JSON line; `build --online` prints a `{"frame": …}` line per frame before it.
+    let (last, before) = lines.split_last().expect("a JSON line");
+    for l in before {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert!(v.get("frame").is_some(), "one JSON line: {text}");
+    }
+    serde_json::from_str(last).unwrap()
 }
 
 /// Runs the binary with `args`, asserts failure with exit code 1 and a stderr that starts with
