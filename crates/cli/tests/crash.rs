@@ -152,3 +152,115 @@ fn killed_online_build_keeps_every_reported_image() {
         v["images"].as_u64().unwrap() as usize
     );
 }
+
+/// Image and edge records of a map, for byte-for-byte comparisons.
+fn map_records(
+    map: &std::path::Path,
+) -> (
+    Vec<(String, String, u32, u32, u32)>,
+    Vec<topomap_map::EdgeRecord>,
+) {
+    let store = SqliteStore::open_read_only(map).unwrap();
+    let images = store
+        .images()
+        .unwrap()
+        .into_iter()
+        .map(|i| (i.name, i.camera, i.width, i.height, i.n_features))
+        .collect();
+    (images, store.edges().unwrap())
+}
+
+#[test]
+fn killed_and_resumed_online_build_stores_the_edges_of_an_uninterrupted_one() {
+    let tmp = TempDir::new("resume");
+    let dir = tmp.path().join("frames");
+    // A drive along the corridor and into office N1, then back: frames match and add nodes.
+    let poses = survey_poses();
+    let mut tour: Vec<(String, Pose2)> = poses.clone();
+    tour.extend(poses.iter().rev().enumerate().map(|(i, (_, p))| {
+        (
+            format!("img{:03}.png", poses.len() + i),
+            Pose2::new(p.x + 0.2, p.y, p.theta + 0.5),
+        )
+    }));
+    render_all(&office(), &tour, &dir);
+    let spec = panorama_spec();
+    let args = |map: &std::path::Path| -> Vec<String> {
+        [
+            "--json",
+            "--quiet",
+            "build",
+            "--online",
+            "--images",
+            s(&dir),
+            "--camera",
+            &spec,
+            "--map",
+            s(map),
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect()
+    };
+    let run = |map: &std::path::Path| {
+        let a = args(map);
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        topomap_json(&a[2..])
+    };
+    let reference = tmp.path().join("reference.sqlite");
+    let v = run(&reference);
+    let want = map_records(&reference);
+    let frames = v["frames"].as_array().unwrap();
+    let matched = frames.iter().filter(|f| f["outcome"] == "matched").count();
+    assert!(
+        matched > 0 && matched < tour.len(),
+        "a tour that matches and adds: {v}"
+    );
+    // A rerun of a finished build changes nothing.
+    let again = run(&reference);
+    assert_eq!(
+        again["skipped"].as_array().unwrap().len(),
+        tour.len(),
+        "{again}"
+    );
+    assert_eq!(map_records(&reference), want, "a rerun changed the map");
+
+    for (k, stop_after) in (3..tour.len()).step_by(4).enumerate() {
+        let map = tmp.path().join(format!("killed{k}.sqlite"));
+        let a = args(&map);
+        let mut child = Command::new(env!("CARGO_BIN_EXE_topomap"))
+            .args(&a)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let mut seen = 0;
+        for line in BufReader::new(stdout).lines() {
+            let line = line.unwrap();
+            if line.contains("\"frame\"") {
+                seen += 1;
+                if seen == stop_after {
+                    break;
+                }
+            }
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let v = run(&map);
+        let skipped = v["skipped"].as_array().unwrap().len();
+        eprintln!(
+            "killed after {stop_after} frame lines: {skipped} of {} frames kept",
+            tour.len()
+        );
+        assert!(
+            skipped >= stop_after,
+            "{skipped} frames kept of ≥ {stop_after} reported"
+        );
+        assert_eq!(
+            map_records(&map),
+            want,
+            "killed after {stop_after} frames ({skipped} kept) and resumed: the edges differ"
+        );
+    }
+}

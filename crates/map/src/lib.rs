@@ -37,4 +37,6 @@ mod writer_lock;
 pub use config::{BuildConfig, Pipeline};
 pub use map::Map;
 pub use sqlite::SqliteStore;
-pub use store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId};
+pub use store::{
+    EdgeKind, EdgeRecord, FrameRecord, ImageRecord, MapStore, NewFrame, NewImage, NodeId,
+};

@@ -39,8 +39,13 @@
 //! links loaded from a resumed map carry no parallax, so they neither judge nor are judged.
 //! [`OnlineBuilder::loop_report`] says what changed.
 //!
-//! Crash safety: every frame is one store call, so a killed process loses at most the frame in
-//! flight. A resumed build (an existing online map) starts without a previous node or frame.
+//! Crash safety and resumption: every frame is one transaction ([`MapStore::add_frame`]) holding
+//! its decision (the node it became or matched), its links with their parallax, and — for a
+//! matched frame — its features as the next frame's reference. A killed process loses at most
+//! the frame in flight, and a resumed build (an existing online map) starts from the recorded
+//! current node, previous frame and parallaxes: killed and resumed, it stores exactly the edges
+//! of an uninterrupted build. (Maps recorded before schema 3 have no frames: they resume
+//! without a previous node or frame.)
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -56,7 +61,7 @@ use crate::build::Extracted;
 use crate::config::{BuildConfig, CONFIG_KEY, Pipeline};
 use crate::index::{fill, prepare_index};
 use crate::map::{camera_for, cameras_of};
-use crate::store::{EdgeKind, EdgeRecord, MapStore, NewImage, NodeId};
+use crate::store::{EdgeKind, EdgeRecord, MapStore, NewFrame, NewImage, NodeId};
 
 /// A node is a match for a frame when the frame's similarity to it is at least this fraction of
 /// the frame's similarity to the previous frame of the sequence (see the module docs). Chosen on
@@ -121,6 +126,25 @@ struct Ctx<'a> {
     config: &'a BuildConfig,
     features: &'a [FeatureSet],
     cameras: &'a [AnyCamera],
+}
+
+/// The record of `frame` with its decision (`node`), the features kept for a match, and the
+/// parallax of its links.
+fn frame_record<'a>(
+    frame: &'a Extracted,
+    node: NodeId,
+    features: Option<&'a FeatureSet>,
+    parallax: &'a [(NodeId, NodeId, f64)],
+) -> NewFrame<'a> {
+    NewFrame {
+        name: &frame.name,
+        node,
+        camera: &frame.camera,
+        width: frame.width,
+        height: frame.height,
+        features,
+        parallax,
+    }
 }
 
 /// Mixed into the seed of a frame's verification against the previous frame.
@@ -239,6 +263,29 @@ impl<'s> OnlineBuilder<'s> {
         if fresh {
             store.set_meta(CONFIG_KEY, &config.to_json())?;
         }
+        // A resumed build goes on where it stopped: the parallax of the links its frames stored,
+        // the current node and the previous frame (its image, or the kept features of a match).
+        let frames = store.frames()?;
+        for f in &frames {
+            for &(a, b, p) in &f.parallax {
+                edges.set_parallax(a, b, p);
+            }
+        }
+        let (prev, last_frame) = match frames.last() {
+            None => (None, None),
+            Some(f) => {
+                let kept = if f.added {
+                    features.get(f.node as usize).cloned()
+                } else {
+                    store.frame_features(f.seq)?
+                };
+                let last = match kept {
+                    Some(feats) => Some((feats, camera_for(&f.camera, f.width, f.height)?)),
+                    None => None,
+                };
+                (Some(f.node), last)
+            }
+        };
         Ok(OnlineBuilder {
             store,
             config,
@@ -247,8 +294,8 @@ impl<'s> OnlineBuilder<'s> {
             features,
             cameras,
             edges,
-            prev: None,
-            last_frame: None,
+            prev,
+            last_frame,
             pairs_verified: 0,
             loops: LoopReport::default(),
         })
@@ -295,7 +342,9 @@ impl<'s> OnlineBuilder<'s> {
             features: &frame.features,
         };
         if new_id == 0 {
-            let id = self.store.add_image(&new, &[])?;
+            let id =
+                self.store
+                    .add_frame(&frame_record(frame, new_id, None, &[]), Some(&new), &[])?;
             self.commit_image(id, frame, camera.clone())?;
             self.prev = Some(id);
             self.last_frame = Some((frame.features.clone(), camera));
@@ -352,23 +401,40 @@ impl<'s> OnlineBuilder<'s> {
             .min_by(|(na, a), (nb, b)| b.similarity.total_cmp(&a.similarity).then(na.cmp(nb)));
         if let Some(&(matched, ref s)) = best {
             let similarity = s.similarity;
+            let mut links = Vec::new();
+            let mut parallax = Vec::new();
+            let mut report = None;
             let linked_from = match self.prev {
                 Some(p) if p != matched => {
                     let (a, b) = (p.min(matched), p.max(matched));
                     if !self.edges.contains(a, b) {
                         let link = self.ctx().verify_stored(a, b)?;
                         self.pairs_verified += 1;
-                        let mut rec = [edge_record(a, b, &link)];
-                        let parallax = [parallax_of(&link)];
-                        let report = self.edges.judge(&mut rec, &parallax);
-                        self.store.put_edges(&rec)?;
-                        self.edges.insert(&rec[0], parallax[0]);
-                        self.loops.add(report);
+                        links.push(edge_record(a, b, &link));
+                        parallax.push(parallax_of(&link));
+                        report = Some(self.edges.judge(&mut links, &parallax));
                     }
                     Some(p)
                 }
                 _ => None,
             };
+            // The frame with its decision and its link, in one transaction.
+            let with_parallax: Vec<(NodeId, NodeId, f64)> = links
+                .iter()
+                .zip(&parallax)
+                .map(|(l, &p)| (l.a, l.b, p))
+                .collect();
+            self.store.add_frame(
+                &frame_record(frame, matched, Some(&frame.features), &with_parallax),
+                None,
+                &links,
+            )?;
+            for (l, &p) in links.iter().zip(&parallax) {
+                self.edges.insert(l, p);
+            }
+            if let Some(r) = report {
+                self.loops.add(r);
+            }
             self.prev = Some(matched);
             self.last_frame = Some((frame.features.clone(), camera));
             return Ok(FrameOutcome::Matched {
@@ -403,7 +469,16 @@ impl<'s> OnlineBuilder<'s> {
             }
         }
         let report = self.edges.judge(&mut links, &parallaxes);
-        let id = self.store.add_image(&new, &links)?;
+        let with_parallax: Vec<(NodeId, NodeId, f64)> = links
+            .iter()
+            .zip(&parallaxes)
+            .map(|(l, &p)| (l.a, l.b, p))
+            .collect();
+        let id = self.store.add_frame(
+            &frame_record(frame, new_id, None, &with_parallax),
+            Some(&new),
+            &links,
+        )?;
         if id != new_id {
             return Err(Error::new(
                 ErrorKind::CorruptData,
@@ -553,6 +628,13 @@ fn verified_pose(e: &EdgeRecord) -> Option<RelativePose> {
 impl LinkSet {
     fn contains(&self, a: NodeId, b: NodeId) -> bool {
         self.links.contains_key(&(a.min(b), a.max(b)))
+    }
+
+    /// Sets the parallax of a link already in the set (a resumed build's stored links).
+    fn set_parallax(&mut self, a: NodeId, b: NodeId, parallax: f64) {
+        if let Some(l) = self.links.get_mut(&(a.min(b), a.max(b))) {
+            l.1 = parallax;
+        }
     }
 
     fn insert(&mut self, e: &EdgeRecord, parallax: f64) {

@@ -21,6 +21,13 @@
 //! Version 2 adds the index `edges_b ON edges(b)`, so that the edges of a node
 //! ([`SqliteStore::neighbours`]) are found in `O(log E + degree)` from either end.
 //!
+//! Version 3 adds `frames` (the online builder's frames, [`MapStore::add_frame`]): `seq INTEGER
+//! PK` (0, 1, … in sequence order), `name TEXT UNIQUE`, `node` (→ `images`: the node the frame
+//! became or matched), `added` (0/1), `camera TEXT, width, height`, `features BLOB NULL` (a
+//! [`topomap_features::serialize`] blob, kept only on the latest frame when it matched — the
+//! next frame's reference), `parallax BLOB` (the links the frame stored, 16 bytes each: `a`, `b`
+//! as little-endian `u32`, the parallax as `f64`).
+//!
 //! - `features` is a [`topomap_features::serialize`] blob (versioned, CRC-checked).
 //! - `outcome` is `verified`, `planar`, `pure_rotation`, `too_few_inliers`, `degenerate` or NULL;
 //!   `kind` is `pair` or `sequence`.
@@ -81,7 +88,10 @@ use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Outcome, Relati
 
 use crate::writer_lock::FileGuard;
 
-use crate::store::{EdgeKind, EdgeRecord, ImageRecord, MapStore, NewImage, NodeId, SCHEMA_VERSION};
+use crate::store::{
+    EdgeKind, EdgeRecord, FrameRecord, ImageRecord, MapStore, NewFrame, NewImage, NodeId,
+    SCHEMA_VERSION,
+};
 
 /// The `PRAGMA application_id` of every topomap map file: the bytes `b"TMAP"` as a big-endian
 /// 32-bit integer.
@@ -93,8 +103,8 @@ pub const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 /// Size of an encoded relative pose: 12 little-endian `f64`.
 const POSE_BYTES: usize = 96;
 
-/// The oldest schema version a read-only store can query without migrating it (every later step
-/// only adds indexes).
+/// The oldest schema version a read-only store can query without migrating it (later steps add
+/// indexes, and the `frames` table, read as empty when absent).
 const OLDEST_READABLE: u32 = 1;
 
 /// `MIGRATIONS[i]` upgrades schema version `i` to `i + 1`; its length is [`SCHEMA_VERSION`].
@@ -149,7 +159,23 @@ const MIGRATIONS: &[&str] = &[
     );",
     // 1 → 2: neighbour queries from the higher end of an edge.
     "CREATE INDEX edges_b ON edges (b);",
+    // 2 → 3: the online builder's frames with their decisions, so that a resumed build goes on
+    // exactly where it stopped.
+    "CREATE TABLE frames (
+        seq      INTEGER PRIMARY KEY CHECK (seq >= 0),
+        name     TEXT NOT NULL UNIQUE,
+        node     INTEGER NOT NULL REFERENCES images(id),
+        added    INTEGER NOT NULL CHECK (added IN (0, 1)),
+        camera   TEXT NOT NULL,
+        width    INTEGER NOT NULL CHECK (width >= 0),
+        height   INTEGER NOT NULL CHECK (height >= 0),
+        features BLOB,
+        parallax BLOB NOT NULL CHECK (length(parallax) % 16 = 0)
+    );",
 ];
+
+/// The first schema version with the `frames` table.
+const FRAMES_VERSION: u32 = 3;
 
 /// The tables every map file holds (checked on open).
 const TABLES: &[&str] = &[
@@ -262,6 +288,7 @@ pub struct SqliteStore {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Mode {
     ReadWrite,
+    SharedWrite,
     ReadOnly,
 }
 
@@ -311,10 +338,26 @@ impl SqliteStore {
     /// is initialized. Checks the file's integrity (`PRAGMA quick_check`, `O(file size)`) before
     /// anything is written.
     ///
-    /// Errors: `NotFound` if there is no file; `CorruptData` if it is not an SQLite file, not a
-    /// topomap map, or damaged; `Unsupported` for a newer schema; `Io` for SQLite I/O failures.
+    /// The store is the map's **exclusive writer** until it is closed (the builders keep state
+    /// between their transactions): another exclusive or shared writer, in this process or
+    /// another, is refused with `Busy` naming the holder; readers
+    /// ([`open_read_only`](Self::open_read_only)) are not affected.
+    ///
+    /// Errors: `NotFound` if there is no file; `Busy` if another writer holds the map;
+    /// `CorruptData` if it is not an SQLite file, not a topomap map, or damaged; `Unsupported`
+    /// for a newer schema; `Io` for SQLite I/O failures.
     pub fn open(path: &Path) -> Result<SqliteStore> {
         Self::open_with(path, Mode::ReadWrite)
+    }
+
+    /// Opens an existing map as a **shared writer**: any number of shared writers (threads or
+    /// processes) write side by side, each call its own transaction with ids allocated inside it
+    /// (so ids stay dense and nothing is misattributed), for writers that keep no state between
+    /// calls. An exclusive writer ([`open`](Self::open)) excludes them, and they exclude it.
+    ///
+    /// Errors: as [`open`](Self::open).
+    pub fn open_shared(path: &Path) -> Result<SqliteStore> {
+        Self::open_with(path, Mode::SharedWrite)
     }
 
     /// Opens an existing map read-only (`SQLITE_OPEN_READ_ONLY`), for queries while a writer
@@ -467,11 +510,12 @@ impl SqliteStore {
         // One writer at a time: refused before the file is touched.
         let guard = match mode {
             Mode::ReadWrite => FileGuard::writer(path)?,
+            Mode::SharedWrite => FileGuard::shared_writer(path)?,
             Mode::ReadOnly => FileGuard::reader(path)?,
         };
         // No SQLITE_OPEN_CREATE (the file exists) and no SQLITE_OPEN_URI (a path is a path).
         let flags = match mode {
-            Mode::ReadWrite => OpenFlags::SQLITE_OPEN_READ_WRITE,
+            Mode::ReadWrite | Mode::SharedWrite => OpenFlags::SQLITE_OPEN_READ_WRITE,
             Mode::ReadOnly => OpenFlags::SQLITE_OPEN_READ_ONLY,
         } | OpenFlags::SQLITE_OPEN_NO_MUTEX;
         let conn = Connection::open_with_flags(path, flags)
@@ -498,7 +542,7 @@ impl SqliteStore {
             .conn
             .set_db_config(DbConfig::SQLITE_DBCONFIG_NO_CKPT_ON_CLOSE, false)
             .map_err(|e| sql_err(&store.label, "cannot configure the connection", e))?;
-        if mode == Mode::ReadWrite {
+        if mode != Mode::ReadOnly {
             // SQLite silently opens a write-protected file read-only.
             let ro = store
                 .conn
@@ -514,8 +558,8 @@ impl SqliteStore {
                 ));
             }
         }
-        store.configure(mode == Mode::ReadWrite)?;
-        if mode == Mode::ReadWrite && version < SCHEMA_VERSION {
+        store.configure(mode != Mode::ReadOnly)?;
+        if mode != Mode::ReadOnly && version < SCHEMA_VERSION {
             store.migrate(version)?;
         }
         Ok(store)
@@ -614,6 +658,23 @@ impl SqliteStore {
                 return Err(Error::new(
                     ErrorKind::CorruptData,
                     format!("map {label}: table `{table}` is missing (schema version {version})"),
+                ));
+            }
+        }
+        if version >= FRAMES_VERSION {
+            let found: Option<i64> = self
+                .conn
+                .query_row(
+                    "SELECT 1 FROM sqlite_schema WHERE type = 'table' AND name = 'frames'",
+                    [],
+                    |r| r.get(0),
+                )
+                .optional()
+                .map_err(not_sqlite)?;
+            if found.is_none() {
+                return Err(Error::new(
+                    ErrorKind::CorruptData,
+                    format!("map {label}: table `frames` is missing (schema version {version})"),
                 ));
             }
         }
@@ -1239,6 +1300,192 @@ impl MapStore for SqliteStore {
         Ok(ids)
     }
 
+    fn add_frame(
+        &mut self,
+        frame: &NewFrame<'_>,
+        image: Option<&NewImage<'_>>,
+        links: &[EdgeRecord],
+    ) -> Result<NodeId> {
+        self.check_writable(&format!("add frame `{}`", frame.name))?;
+        let label = self.label.as_str();
+        if self.schema_version()? < FRAMES_VERSION {
+            return Err(Error::new(
+                ErrorKind::Unsupported,
+                format!("map {label}: schema too old for frames (open it read-write to migrate)"),
+            ));
+        }
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, "cannot begin a transaction", e))?;
+        let next = Self::next_id(&tx, label)?;
+        let (node, n_after) = match image {
+            Some(im) => {
+                if im.name != frame.name {
+                    return Err(Error::invalid(format!(
+                        "map {label}: frame `{}` stored as image `{}`",
+                        frame.name, im.name
+                    )));
+                }
+                validate_image(label, im)?;
+                let n_after = next
+                    .checked_add(1)
+                    .ok_or_else(|| Error::invalid(format!("map {label}: too many images")))?;
+                (next, n_after)
+            }
+            None => {
+                if frame.node >= next {
+                    return Err(Error::invalid(format!(
+                        "map {label}: frame `{}` matched node {}, but the map has {next} images",
+                        frame.name, frame.node
+                    )));
+                }
+                (frame.node, next)
+            }
+        };
+        for link in links {
+            validate_edge(label, link, n_after).map_err(|e| {
+                Error::new(
+                    e.kind(),
+                    format!("{} (link of frame `{}`)", e.message(), frame.name),
+                )
+            })?;
+        }
+        if let Some(im) = image {
+            insert_images(&tx, label, next, std::slice::from_ref(im))?;
+        }
+        insert_edges(&tx, label, links)?;
+        let features = frame.features.map(serialize::encode);
+        let mut parallax = Vec::with_capacity(frame.parallax.len() * 16);
+        for &(a, b, p) in frame.parallax {
+            parallax.extend_from_slice(&a.to_le_bytes());
+            parallax.extend_from_slice(&b.to_le_bytes());
+            parallax.extend_from_slice(&p.to_le_bytes());
+        }
+        let err = |e| sql_err(label, &format!("cannot record frame `{}`", frame.name), e);
+        // Only the latest frame keeps its features.
+        tx.execute(
+            "UPDATE frames SET features = NULL WHERE features IS NOT NULL",
+            [],
+        )
+        .map_err(err)?;
+        tx.execute(
+            "INSERT INTO frames (seq, name, node, added, camera, width, height, features, parallax)
+             VALUES ((SELECT coalesce(max(seq) + 1, 0) FROM frames), ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            params![
+                frame.name,
+                node,
+                image.is_some(),
+                frame.camera,
+                frame.width,
+                frame.height,
+                features,
+                parallax
+            ],
+        )
+        .map_err(|e| match kind_of(&e) {
+            ErrorKind::InvalidParameter | ErrorKind::CorruptData => Error::invalid(format!(
+                "map {label}: frame `{}` is already recorded",
+                frame.name
+            )),
+            _ => err(e),
+        })?;
+        tx.commit()
+            .map_err(|e| sql_err(label, &format!("cannot commit frame `{}`", frame.name), e))?;
+        Ok(node)
+    }
+
+    fn frames(&self) -> Result<Vec<FrameRecord>> {
+        let label = &self.label;
+        if self.schema_version()? < FRAMES_VERSION {
+            return Ok(Vec::new());
+        }
+        let mut stmt = self
+            .conn
+            .prepare_cached(
+                "SELECT seq, name, node, added, camera, width, height, parallax FROM frames ORDER BY seq",
+            )
+            .map_err(|e| sql_err(label, "cannot read frames", e))?;
+        let rows = stmt
+            .query_map([], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, NodeId>(2)?,
+                    r.get::<_, bool>(3)?,
+                    r.get::<_, String>(4)?,
+                    r.get::<_, u32>(5)?,
+                    r.get::<_, u32>(6)?,
+                    r.get::<_, Vec<u8>>(7)?,
+                ))
+            })
+            .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
+            .map_err(|e| sql_err(label, "cannot read frames", e))?;
+        rows.into_iter()
+            .map(|(seq, name, node, added, camera, width, height, blob)| {
+                let seq = u64::try_from(seq).map_err(|_| {
+                    Error::new(
+                        ErrorKind::CorruptData,
+                        format!("map {label}: frame `{name}` has sequence number {seq}"),
+                    )
+                })?;
+                if blob.len() % 16 != 0 {
+                    return Err(Error::new(
+                        ErrorKind::CorruptData,
+                        format!(
+                            "map {label}: frame `{name}`: parallax of {} bytes",
+                            blob.len()
+                        ),
+                    ));
+                }
+                let parallax = blob
+                    .chunks_exact(16)
+                    .map(|c| {
+                        let u = |i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+                        let mut f = [0u8; 8];
+                        f.copy_from_slice(&c[8..16]);
+                        (u(0), u(4), f64::from_le_bytes(f))
+                    })
+                    .collect();
+                Ok(FrameRecord {
+                    seq,
+                    name,
+                    node,
+                    added,
+                    camera,
+                    width,
+                    height,
+                    parallax,
+                })
+            })
+            .collect()
+    }
+
+    fn frame_features(&self, seq: u64) -> Result<Option<FeatureSet>> {
+        let label = &self.label;
+        if self.schema_version()? < FRAMES_VERSION {
+            return Ok(None);
+        }
+        let blob: Option<Option<Vec<u8>>> = self
+            .conn
+            .query_row(
+                "SELECT features FROM frames WHERE seq = ?1",
+                [i64::try_from(seq).unwrap_or(i64::MAX)],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(|e| sql_err(label, &format!("cannot read frame {seq}"), e))?;
+        match blob.flatten() {
+            None => Ok(None),
+            Some(b) => serialize::decode(&b).map(Some).map_err(|e| {
+                Error::new(
+                    ErrorKind::CorruptData,
+                    format!("map {label}: features of frame {seq}: {e}"),
+                )
+            }),
+        }
+    }
+
     fn put_edges(&mut self, edges: &[EdgeRecord]) -> Result<()> {
         self.check_writable("write edges")?;
         let label = self.label.as_str();
@@ -1516,6 +1763,7 @@ mod tests {
                 conn,
                 label: format!("v{from}"),
                 read_only: false,
+                _file: None,
             };
             assert_eq!(store.identify(Mode::ReadWrite).expect("identify"), from);
             store.migrate(from).expect("migrate");

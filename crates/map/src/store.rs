@@ -20,7 +20,7 @@ pub type NodeId = u32;
 
 /// The schema version this build writes and reads. Older files are migrated on open; newer ones
 /// are refused with [`ErrorKind::Unsupported`](topomap_traits::ErrorKind::Unsupported).
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// An image of the map, without its features.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -52,6 +52,47 @@ pub struct NewImage<'a> {
     pub height: u32,
     /// The SIFT features.
     pub features: &'a FeatureSet,
+}
+
+/// A frame of an online build to record with its decision ([`MapStore::add_frame`]).
+#[derive(Debug, Clone, Copy)]
+pub struct NewFrame<'a> {
+    /// The frame's unique name (the image's name when the frame becomes a node).
+    pub name: &'a str,
+    /// The node the frame matched (ignored when it is added as a new node).
+    pub node: NodeId,
+    /// Camera spec text of the frame.
+    pub camera: &'a str,
+    /// Frame width, pixels.
+    pub width: u32,
+    /// Frame height, pixels.
+    pub height: u32,
+    /// The features of a frame that matched, kept as the next frame's reference (only the latest
+    /// frame's are kept); `None` for an added frame (its image holds them).
+    pub features: Option<&'a FeatureSet>,
+    /// The links the frame stored, with the parallax the loop constraints weigh them by.
+    pub parallax: &'a [(NodeId, NodeId, f64)],
+}
+
+/// A recorded frame of an online build ([`MapStore::frames`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRecord {
+    /// Position in the sequence, from 0.
+    pub seq: u64,
+    /// The frame's name.
+    pub name: String,
+    /// The node the frame became (`added`) or matched.
+    pub node: NodeId,
+    /// Whether the frame became a new node.
+    pub added: bool,
+    /// Camera spec text.
+    pub camera: String,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// The links the frame stored, with their parallax.
+    pub parallax: Vec<(NodeId, NodeId, f64)>,
 }
 
 /// How an edge came to be.
@@ -105,6 +146,26 @@ pub trait MapStore: Send {
     fn add_images(&mut self, images: &[NewImage<'_>]) -> Result<Vec<NodeId>>;
     /// Inserts or replaces edges (keyed by `(a, b)`), in one transaction.
     fn put_edges(&mut self, edges: &[EdgeRecord]) -> Result<()>;
+
+    /// Records an online frame with its decision, in one transaction: the frame as a new node
+    /// (`image`, its id the current [`image_count`](MapStore::image_count)) or as a match of
+    /// `frame.node` (`image` `None`), the `links` it stored, and the frame row. Returns the
+    /// frame's node.
+    ///
+    /// Errors: `InvalidParameter` for a frame name already recorded, a matched node that does not
+    /// exist, an image named otherwise than the frame, a bad link; `Unsupported` on a store
+    /// without frames.
+    fn add_frame(
+        &mut self,
+        frame: &NewFrame<'_>,
+        image: Option<&NewImage<'_>>,
+        links: &[EdgeRecord],
+    ) -> Result<NodeId>;
+    /// The recorded frames in sequence order (empty for maps built in batch or before frames
+    /// were recorded).
+    fn frames(&self) -> Result<Vec<FrameRecord>>;
+    /// The kept features of frame `seq` (a matched latest frame), if any.
+    fn frame_features(&self, seq: u64) -> Result<Option<FeatureSet>>;
 
     /// A whole batch map into an empty store: the images (ids `0, 1, …` in order), the edges
     /// between them and the meta values, so that a reader (or a crash) sees either no images or

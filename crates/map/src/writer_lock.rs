@@ -32,8 +32,10 @@ struct FileKey(String);
 struct Slot {
     /// A descriptor of the file, opened by the first writer or probe, closed with the last guard.
     file: Option<File>,
-    /// A store of this process holds the writer lock.
+    /// A store of this process holds the exclusive writer lock.
     held: bool,
+    /// Shared writers of this process (they hold one shared lock between them).
+    shared: usize,
     /// Stores of this process that have the file open.
     users: usize,
 }
@@ -74,7 +76,15 @@ fn io(path: &Path, e: std::io::Error) -> Error {
 #[derive(Debug)]
 pub(crate) struct FileGuard {
     key: FileKey,
-    writer: bool,
+    role: Role,
+}
+
+/// What a guard holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Reader,
+    Exclusive,
+    Shared,
 }
 
 impl FileGuard {
@@ -84,7 +94,10 @@ impl FileGuard {
     pub(crate) fn reader(path: &Path) -> Result<FileGuard> {
         let key = key_of(path)?;
         slots().entry(key.clone()).or_default().users += 1;
-        Ok(FileGuard { key, writer: false })
+        Ok(FileGuard {
+            key,
+            role: Role::Reader,
+        })
     }
 
     /// Takes the writer lock of the existing file `path` without waiting.
@@ -102,15 +115,68 @@ impl FileGuard {
         // Registered above: on an error the guard releases the registration like any guard.
         let guard = FileGuard {
             key,
-            writer: locked.is_ok(),
+            role: if locked.is_ok() {
+                Role::Exclusive
+            } else {
+                Role::Reader
+            },
+        };
+        locked.map(|()| guard)
+    }
+
+    /// Takes a shared writer lock of the existing file `path` without waiting: shared writers
+    /// (stores whose every call is its own transaction, with no state between calls) write side
+    /// by side; an exclusive writer excludes them all.
+    ///
+    /// Errors: [`ErrorKind::Busy`] when an exclusive writer holds the file; `Io` as
+    /// [`FileGuard::writer`].
+    pub(crate) fn shared_writer(path: &Path) -> Result<FileGuard> {
+        let key = key_of(path)?;
+        let mut slots = slots();
+        let slot = slots.entry(key.clone()).or_default();
+        slot.users += 1;
+        let locked = lock_slot_shared(slot, path);
+        drop(slots);
+        let guard = FileGuard {
+            key,
+            role: if locked.is_ok() {
+                Role::Shared
+            } else {
+                Role::Reader
+            },
         };
         locked.map(|()| guard)
     }
 }
 
+/// Takes (or joins) the shared writer lock of `slot`'s file.
+fn lock_slot_shared(slot: &mut Slot, path: &Path) -> Result<()> {
+    if slot.held {
+        return Err(busy(path, Some(std::process::id())));
+    }
+    if slot.shared > 0 {
+        slot.shared += 1;
+        return Ok(());
+    }
+    if slot.file.is_none() {
+        slot.file = Some(File::open(path).map_err(|e| io(path, e))?);
+    }
+    let Some(file) = slot.file.as_ref() else {
+        return Err(io(path, std::io::Error::other("no descriptor")));
+    };
+    match file.try_lock_shared() {
+        Ok(()) => {
+            slot.shared = 1;
+            Ok(())
+        }
+        Err(TryLockError::WouldBlock) => Err(busy(path, holder_pid(file))),
+        Err(TryLockError::Error(e)) => Err(io(path, e)),
+    }
+}
+
 /// Takes the writer lock of `slot`'s file (opening its descriptor on first use).
 fn lock_slot(slot: &mut Slot, path: &Path) -> Result<()> {
-    if slot.held {
+    if slot.held || slot.shared > 0 {
         return Err(busy(path, Some(std::process::id())));
     }
     if slot.file.is_none() {
@@ -135,12 +201,22 @@ impl Drop for FileGuard {
         let Some(slot) = slots.get_mut(&self.key) else {
             return;
         };
-        if self.writer {
+        let unlock = match self.role {
+            Role::Reader => false,
+            Role::Exclusive => {
+                slot.held = false;
+                true
+            }
+            Role::Shared => {
+                slot.shared = slot.shared.saturating_sub(1);
+                slot.shared == 0
+            }
+        };
+        if unlock {
             if let Some(f) = &slot.file {
                 // An unlock error leaves the lock to the descriptor's close or the process's exit.
                 let _ = f.unlock();
             }
-            slot.held = false;
         }
         slot.users = slot.users.saturating_sub(1);
         if slot.users == 0 {
@@ -157,7 +233,7 @@ pub(crate) fn writer_of(path: &Path) -> Option<Option<u32>> {
     let key = key_of(path).ok()?;
     let mut slots = slots();
     if let Some(slot) = slots.get(&key) {
-        if slot.held {
+        if slot.held || slot.shared > 0 {
             return Some(Some(std::process::id()));
         }
     }

@@ -258,7 +258,7 @@ fn extract_images_skips_garbage_and_empty_files_and_goes_on() {
 
     let missing = dir.join("nope");
     let err = list_images(&missing).unwrap_err();
-    assert_eq!(err.kind(), ErrorKind::Io);
+    assert_eq!(err.kind(), ErrorKind::NotFound);
     assert!(err.to_string().contains("nope"), "{err}");
 }
 

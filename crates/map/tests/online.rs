@@ -172,11 +172,23 @@ fn online_map_file_resumes_and_loads() {
     let frames = frames();
     let path = temp_path("resume");
     let half = frames.len() / 2;
-    let n_first = {
+    let (n_first, last_node) = {
         let mut store = SqliteStore::create(&path).unwrap();
-        run(&mut store, &frames[..half]);
-        store.image_count().unwrap()
+        let (out, _) = run(&mut store, &frames[..half]);
+        let last = match out.last().unwrap() {
+            FrameOutcome::Added { id, .. } => *id,
+            FrameOutcome::Matched { node, .. } => *node,
+        };
+        (store.image_count().unwrap(), last)
     };
+    // The same frames without the interruption (the same training frames).
+    let mut whole = SqliteStore::in_memory().unwrap();
+    {
+        let mut b = OnlineBuilder::new(&mut whole, &config(), &training(&frames[..half])).unwrap();
+        for f in frames.iter() {
+            b.push(f).unwrap();
+        }
+    }
     let mut store = SqliteStore::open(&path).unwrap();
     // The stored config wins over the one given.
     let other = BuildConfig {
@@ -187,16 +199,19 @@ fn online_map_file_resumes_and_loads() {
     assert_eq!(b.config().candidates, config().candidates);
     assert!(b.config().online);
     assert_eq!(b.image_count(), n_first);
-    assert_eq!(b.current(), None);
-    let first = b.push(&frames[half]).unwrap();
-    match first {
-        FrameOutcome::Added { linked_to, .. } => assert_eq!(linked_to, None),
-        FrameOutcome::Matched { linked_from, .. } => assert_eq!(linked_from, None),
-    }
-    for f in &frames[half + 1..] {
+    // It goes on from the node of the last recorded frame.
+    assert_eq!(b.current(), Some(last_node));
+    for f in &frames[half..] {
         b.push(f).unwrap();
     }
     drop(b);
+    assert_eq!(store.images().unwrap(), whole.images().unwrap());
+    assert_eq!(
+        store.edges().unwrap(),
+        whole.edges().unwrap(),
+        "resumed, the build stores the edges of an uninterrupted one"
+    );
+    assert_eq!(store.frames().unwrap(), whole.frames().unwrap());
     let map = Map::load(&store).unwrap();
     assert!(map.len() >= n_first);
     assert!(map.config.online);

@@ -913,7 +913,7 @@ fn a_map_survives_sigkill_of_its_writer() {
 }
 
 #[test]
-fn two_writers_wait_for_each_other_and_keep_ids_dense() {
+fn two_shared_writers_wait_for_each_other_and_keep_ids_dense() {
     let path = temp_path("two_writers");
     SqliteStore::create(&path)
         .expect("create")
@@ -924,7 +924,7 @@ fn two_writers_wait_for_each_other_and_keep_ids_dense() {
             let path = path.clone();
             std::thread::spawn(move || {
                 let f = features(100, 60 + w);
-                let mut store = SqliteStore::open(&path).expect("writer");
+                let mut store = SqliteStore::open_shared(&path).expect("writer");
                 (0..40)
                     .map(|i| {
                         store
@@ -945,6 +945,37 @@ fn two_writers_wait_for_each_other_and_keep_ids_dense() {
     let images = store.images().expect("images");
     assert_eq!(images.len(), 80);
     assert!(images.iter().enumerate().all(|(i, r)| r.id as usize == i));
+}
+
+#[test]
+fn exclusive_and_shared_writers_exclude_each_other_and_readers_are_free() {
+    let path = temp_path("lock_roles");
+    let exclusive = SqliteStore::create(&path).expect("create");
+    for e in [
+        SqliteStore::open(&path).expect_err("a second exclusive writer"),
+        SqliteStore::open_shared(&path).expect_err("a shared writer"),
+        SqliteStore::open_or_create(&path).expect_err("open_or_create"),
+    ] {
+        assert_eq!(e.kind(), ErrorKind::Busy, "{e}");
+        assert!(e.to_string().contains("in use by another writer"), "{e}");
+    }
+    let reader = SqliteStore::open_read_only(&path).expect("a reader");
+    assert_eq!(reader.image_count().expect("count"), 0);
+    assert!(SqliteStore::writer_of(&path).is_some());
+    exclusive.close().expect("close");
+    assert_eq!(SqliteStore::writer_of(&path), None);
+    // The reader still reads; shared writers come in together and keep the exclusive one out.
+    let s1 = SqliteStore::open_shared(&path).expect("shared 1");
+    let s2 = SqliteStore::open_shared(&path).expect("shared 2");
+    let e = SqliteStore::open(&path).expect_err("exclusive while shared");
+    assert_eq!(e.kind(), ErrorKind::Busy, "{e}");
+    drop(s1);
+    assert!(SqliteStore::open(&path).is_err(), "one shared writer left");
+    drop(s2);
+    let again = SqliteStore::open(&path).expect("free again");
+    assert_eq!(reader.image_count().expect("count"), 0);
+    drop(again);
+    drop(reader);
 }
 
 fn outcome_of(i: u8) -> Option<Outcome> {

@@ -307,8 +307,11 @@ fn run_online(
             store.image_count()?
         ));
     }
-    let known: std::collections::HashSet<String> =
+    // Frames already processed: recorded frames (added or matched), and the images of maps
+    // recorded before frames were (schema < 3).
+    let mut known: std::collections::HashSet<String> =
         store.images()?.into_iter().map(|i| i.name).collect();
+    known.extend(store.frames()?.into_iter().map(|f| f.name));
     let mut skipped = Vec::new();
     let mut todo = Vec::with_capacity(paths.len());
     for p in paths {
