@@ -256,12 +256,13 @@ fn bad_inputs_are_reported_and_lose_nothing() {
         ],
         &["ghost.png"],
     );
-    // Unknown algorithm names list the known ones.
-    topomap_fails(
+    // Unknown algorithm names are usage errors (exit 2, as a bad --verifier) listing the known
+    // ones.
+    topomap_usage(
         &["reduce", "--map", s(&map), "--reducer", "magic"],
         &["magic", "greedy"],
     );
-    topomap_fails(
+    topomap_usage(
         &[
             "plan",
             "--map",

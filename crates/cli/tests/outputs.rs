@@ -254,3 +254,62 @@ fn online_json_prints_a_line_per_frame_as_it_is_stored() {
     assert_eq!(summary["online"], true, "{summary}");
     assert_eq!(summary["frames"].as_array().unwrap().len(), poses.len());
 }
+
+#[test]
+fn truncated_files_and_images_of_another_size_are_skipped_with_their_reason() {
+    let tmp = TempDir::new("outputs-strict");
+    let images = tmp.path().join("images");
+    let poses: Vec<_> = survey_poses().into_iter().take(3).collect();
+    render_all(&office(), &poses, &images);
+    let good = images.join("img000.png");
+    let png = std::fs::read(&good).unwrap();
+    // A PNG without its IEND trailer, a JPEG cut to 2000 bytes, and a panorama of half the size.
+    std::fs::write(images.join("cut_png.png"), &png[..png.len() - 12]).unwrap();
+    let gray = image::open(&good).unwrap();
+    let mut jpg = Vec::new();
+    gray.write_to(
+        &mut std::io::Cursor::new(&mut jpg),
+        image::ImageFormat::Jpeg,
+    )
+    .unwrap();
+    assert!(jpg.len() > 4000);
+    std::fs::write(images.join("cut_jpg.jpg"), &jpg[..2000]).unwrap();
+    std::fs::write(images.join("whole_jpg.jpg"), &jpg).unwrap();
+    gray.resize_exact(512, 128, image::imageops::FilterType::Triangle)
+        .save(images.join("small.png"))
+        .unwrap();
+    let map = tmp.path().join("map.sqlite");
+    let spec = panorama_spec();
+    let v = topomap_json(&[
+        "build",
+        "--images",
+        s(&images),
+        "--camera",
+        &spec,
+        "--map",
+        s(&map),
+    ]);
+    let skipped: Vec<(String, String)> = v["skipped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| {
+            (
+                x["name"].as_str().unwrap().to_string(),
+                x["reason"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    let names: Vec<&str> = skipped.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["cut_jpg.jpg", "cut_png.png", "small.png"], "{v}");
+    for (name, reason) in &skipped {
+        let want = if name == "small.png" {
+            "512×128"
+        } else {
+            "truncated"
+        };
+        assert!(reason.contains(want), "{name}: {reason}");
+    }
+    // The whole JPEG and the three panoramas are the map.
+    assert_eq!(v["images"], 4, "{v}");
+}

@@ -271,9 +271,44 @@ fn check_size(
     Ok(())
 }
 
+/// Strict decoding: a file must be whole. The decoders fill what a truncated file lacks (a JPEG
+/// cut after its header decodes to a grey image with features), so the end of the data is
+/// checked first: a JPEG needs an end-of-image marker after its last scan (entropy-coded data
+/// cannot contain one: its `0xFF` bytes are stuffed), a PNG its `IEND` chunk.
+fn check_whole(bytes: &[u8], format: Option<ImageFormat>, name: &str) -> Result<()> {
+    let find_last = |pat: &[u8]| bytes.windows(pat.len()).rposition(|w| w == pat);
+    let truncated = |what: &str| {
+        Err(err(
+            ErrorKind::CorruptData,
+            format!("image {name} is truncated or damaged: {what}; a partial image is not used"),
+        ))
+    };
+    match format {
+        Some(ImageFormat::Jpeg) => {
+            let Some(sos) = find_last(&[0xFF, 0xDA]) else {
+                return truncated("no JPEG scan");
+            };
+            let tail = bytes.get(sos..).unwrap_or_default();
+            if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+                return truncated("no JPEG end-of-image marker after the last scan");
+            }
+            Ok(())
+        }
+        Some(ImageFormat::Png) => {
+            // The IEND chunk: type, then its CRC (4 bytes); trailing bytes after it are allowed.
+            if find_last(b"IEND").is_none() {
+                return truncated("no PNG IEND chunk");
+            }
+            Ok(())
+        }
+        _ => Ok(()),
+    }
+}
+
 fn decode_unguarded(bytes: &[u8], limits: &ImageLimits, name: &str) -> Result<GrayImage> {
     // Pass 1: the header only (no limits on width/height, so that our own check names the size).
     let mut header = reader(bytes, name)?;
+    check_whole(bytes, header.format(), name)?;
     let mut header_limits = image::Limits::default();
     header_limits.max_alloc = Some(limits.max_alloc_bytes);
     header.limits(header_limits);
@@ -606,9 +641,12 @@ mod tests {
         DynamicImage::ImageRgb8(rgb8(40, 30))
             .write_to(&mut Cursor::new(&mut png), ImageFormat::Png)
             .unwrap();
-        // Every cut after the 8-byte signature (shorter is an unknown format) that removes part of the header or pixel data (IDAT); only the
-        // 12-byte IEND trailer may go missing without loss.
-        for cut in (8..png.len() - 12).step_by(7) {
+        // Every cut after the 8-byte signature (shorter is an unknown format), down to a lost
+        // IEND trailer: strict decoding uses whole files only.
+        for cut in (8..png.len() - 4)
+            .step_by(7)
+            .chain([png.len() - 12, png.len() - 5])
+        {
             let e = decode_gray(&png[..cut], &ImageLimits::default()).unwrap_err();
             assert_eq!(e.kind(), ErrorKind::CorruptData, "cut at {cut}: {e}");
             assert!(e.message().contains("<bytes>"), "{e}");
@@ -617,6 +655,37 @@ mod tests {
         let mid = flipped.len() / 2;
         flipped[mid] ^= 0x55;
         assert!(decode_gray(&flipped, &ImageLimits::default()).is_err());
+    }
+
+    #[test]
+    fn truncated_jpeg_is_corrupt_never_partly_used() {
+        // A textured image, so that the scan is long.
+        let img = image::GrayImage::from_fn(160, 120, |x, y| {
+            image::Luma([((x * 7 + y * 13) ^ (x * y)) as u8])
+        });
+        let mut jpg = Vec::new();
+        DynamicImage::ImageLuma8(img)
+            .write_to(&mut Cursor::new(&mut jpg), ImageFormat::Jpeg)
+            .unwrap();
+        let whole = decode_gray(&jpg, &ImageLimits::default()).unwrap();
+        assert_eq!((whole.width(), whole.height()), (160, 120));
+        let mut cuts: Vec<usize> = (4..jpg.len() - 1).step_by(97).collect();
+        cuts.extend([jpg.len() / 2, jpg.len() - 2, jpg.len() - 1]);
+        for cut in cuts {
+            let e = decode_gray(&jpg[..cut], &ImageLimits::default())
+                .map(|g| (g.width(), g.height()))
+                .unwrap_err();
+            assert_eq!(
+                e.kind(),
+                ErrorKind::CorruptData,
+                "cut at {cut} of {}: {e}",
+                jpg.len()
+            );
+        }
+        // Bytes after the end-of-image marker (camera trailers) are allowed.
+        let mut trailer = jpg.clone();
+        trailer.extend_from_slice(b"trailing vendor data");
+        assert!(decode_gray(&trailer, &ImageLimits::default()).is_ok());
     }
 
     #[test]

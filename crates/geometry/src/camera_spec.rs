@@ -113,6 +113,54 @@ impl CameraSpec {
         }
     }
 
+    /// Whether an image of `width × height` pixels can have been taken with this camera, for
+    /// spec strings given for a whole folder: a pinhole camera's principal point must lie in the
+    /// central half of the image (a calibration made for another image size puts it elsewhere),
+    /// an equirectangular image is twice as wide as high (±1 px), and a cylindrical panorama's
+    /// pixels are square within a third (`2π f / width` in `[0.75, 1.33]`) with its horizon row
+    /// inside the image.
+    ///
+    /// Errors ([`GeometryError::InvalidParameter`]) name the size and the spec's values.
+    pub fn check_fits(&self, width: u32, height: u32) -> Result<(), GeometryError> {
+        let (w, h) = (f64::from(width), f64::from(height));
+        let fail = |msg: String| {
+            Err(GeometryError::InvalidParameter(format!(
+                "a {width}×{height} image does not fit camera {self}: {msg}"
+            )))
+        };
+        match *self {
+            CameraSpec::Pinhole { cx, cy, .. } => {
+                let inside = |c: f64, n: f64| (0.25 * n..=0.75 * n).contains(&c);
+                if !inside(cx, w) || !inside(cy, h) {
+                    return fail(format!(
+                        "its principal point ({cx}, {cy}) is not in the central half of the \
+                         image — a calibration for another image size?"
+                    ));
+                }
+            }
+            CameraSpec::Equirect => {
+                if (w - 2.0 * h).abs() > 1.0 {
+                    return fail("an equirectangular image is twice as wide as high".into());
+                }
+            }
+            CameraSpec::Cylindrical { f, cy, .. } => {
+                let square = std::f64::consts::TAU * f / w;
+                if !(0.75..=4.0 / 3.0).contains(&square) {
+                    return fail(format!(
+                        "f = {f} px gives {:.0} px for 360°, not the image's {width} — a \
+                         spec for another image size?",
+                        std::f64::consts::TAU * f
+                    ));
+                }
+                let row = cy.unwrap_or(0.5 * h);
+                if !(0.0..=h).contains(&row) {
+                    return fail(format!("its horizon row {row} is outside the image"));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The spec of `model` with the given `key = value` fields (the parser's second half, for
     /// specs read from other formats such as a JSON object). Errors name the spec's bad part.
     pub fn from_fields(model: &str, fields: &[(&str, f64)]) -> Result<CameraSpec, GeometryError> {
@@ -271,6 +319,25 @@ impl fmt::Display for CameraSpec {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn a_camera_refuses_images_of_another_size() {
+        let pin: CameraSpec = "pinhole:fx=500,fy=500,cx=319.5,cy=239.5".parse().unwrap();
+        pin.check_fits(640, 480).unwrap();
+        let e = pin.check_fits(1920, 1080).unwrap_err().to_string();
+        assert!(e.contains("1920×1080") && e.contains("319.5"), "{e}");
+        assert!(pin.check_fits(320, 240).is_err());
+        let cyl: CameraSpec = "cylindrical:f=163".parse().unwrap();
+        cyl.check_fits(1024, 256).unwrap();
+        assert!(cyl.check_fits(2048, 512).is_err());
+        let cyl_row: CameraSpec = "cylindrical:f=163,cy=300".parse().unwrap();
+        assert!(cyl_row.check_fits(1024, 256).is_err());
+        let eq = CameraSpec::Equirect;
+        eq.check_fits(2048, 1024).unwrap();
+        eq.check_fits(2049, 1024).unwrap();
+        assert!(eq.check_fits(1024, 256).is_err());
+    }
+
     use nalgebra::{Point2, Vector3};
     use topomap_traits::CameraModel;
 

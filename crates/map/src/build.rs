@@ -192,6 +192,8 @@ fn extract_one(
     if width == 0 || height == 0 {
         return Err(skip("empty image".into()));
     }
+    spec.check_fits(width, height)
+        .map_err(|e| skip(e.to_string()))?;
     spec.for_size(width, height).map_err(|e| {
         skip(format!(
             "camera {camera:?} does not fit {width}×{height}: {e}"

@@ -48,6 +48,16 @@
 //! of failing. Every mutating call is one `BEGIN IMMEDIATE` transaction, validated before anything
 //! is written: a failed call leaves the file exactly as it was.
 //!
+//! Writers: [`SqliteStore::open`] / [`create`](SqliteStore::create) make the store the map's
+//! **exclusive writer** (an advisory `flock` on the map file, dropped by the kernel when the
+//! process dies, so a crash leaves no stale lock): the map builders keep state between their
+//! transactions (a batch build numbers its images before storing them, an online build knows the
+//! previous frame), so a second writer is refused at once with `Busy`, naming the process that
+//! holds the map. [`SqliteStore::open_shared`] opens a **shared writer** for writers without such
+//! state: they write side by side (ids allocated inside each transaction) and exclude the
+//! exclusive writer. Readers take no lock. Maps for many stateful writers at once are the server
+//! store's job.
+//!
 //! # Errors
 //!
 //! Every message names the file (`:memory:` for in-memory maps) and the image or edge at fault.

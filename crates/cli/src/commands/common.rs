@@ -120,16 +120,19 @@ pub fn extract_one(
     let image = load_gray_with(path, &ImageLimits::default())
         .map_err(|e| context(e, &format!("image {name}"), &name))?
         .with_horizontal_wrap(spec.wraps_horizontally());
-    let camera = spec.for_size(image.width(), image.height()).map_err(|e| {
-        let e = crate::camera_arg::geometry_error(e);
-        Error::new(
-            e.kind(),
-            format!(
-                "image {name}: camera {spec} does not fit its size: {}",
-                e.message()
-            ),
-        )
-    })?;
+    let camera = spec
+        .check_fits(image.width(), image.height())
+        .and_then(|()| spec.for_size(image.width(), image.height()))
+        .map_err(|e| {
+            let e = crate::camera_arg::geometry_error(e);
+            Error::new(
+                e.kind(),
+                format!(
+                    "image {name}: camera {spec} does not fit its size: {}",
+                    e.message()
+                ),
+            )
+        })?;
     let features = extractor
         .extract(&image)
         .map_err(|e| context(e, &format!("image {name}"), &name))?;

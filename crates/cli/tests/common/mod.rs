@@ -169,6 +169,21 @@ pub fn topomap_fails(args: &[&str], needles: &[&str]) -> String {
     err
 }
 
+/// Runs the binary with `args`, asserts a usage error (exit code 2, clap's message) that contains
+/// every needle; returns stderr.
+pub fn topomap_usage(args: &[&str], needles: &[&str]) -> String {
+    let out = topomap(args);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "topomap {args:?}: {err}");
+    for n in needles {
+        assert!(
+            err.contains(n),
+            "topomap {args:?}: stderr lacks {n:?}: {err}"
+        );
+    }
+    err
+}
+
 /// Keys of a JSON object, sorted.
 pub fn keys(v: &serde_json::Value) -> Vec<String> {
     let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
