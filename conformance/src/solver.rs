@@ -106,6 +106,41 @@ pub fn recovers_planted_model<S: MinimalSolver>(
     Ok(())
 }
 
+/// Smallest share of all-inlier samples of a noise-free scene that [`MinimalSolver::sample_ok`]
+/// must accept (and [`MinimalSolver::solve`] solve): near-degenerate random samples are rare, so a
+/// kernel that rejects more of them does not work.
+pub const MIN_ACCEPTED_SAMPLES: f64 = 0.5;
+
+/// `accepts_inlier_samples`: of `tries` all-inlier samples of a noise-free scene, at least
+/// [`MIN_ACCEPTED_SAMPLES`] pass [`MinimalSolver::sample_ok`] and give at least one model (a
+/// kernel whose `sample_ok` rejects everything, or that returns no models, fails).
+pub fn accepts_inlier_samples<S: MinimalSolver>(
+    solver: &S,
+    scene: &Scene,
+    seed: u64,
+    tries: usize,
+) -> Result<(), TestCaseError> {
+    let data = &scene.correspondences;
+    let mut solved = 0;
+    for k in 0..tries {
+        let sample = sample_of_inliers(scene, S::SAMPLE_SIZE, seed.wrapping_add(k as u64));
+        prop_assert_eq!(sample.len(), S::SAMPLE_SIZE, "scene has too few inliers");
+        if !no_panic("sample_ok", || solver.sample_ok(data, &sample))? {
+            continue;
+        }
+        let mut models = Vec::new();
+        no_panic("solve", || solver.solve(data, &sample, &mut models))?;
+        if !models.is_empty() {
+            solved += 1;
+        }
+    }
+    prop_assert!(
+        solved as f64 >= MIN_ACCEPTED_SAMPLES * tries as f64,
+        "only {solved} of {tries} all-inlier samples accepted and solved"
+    );
+    Ok(())
+}
+
 /// `appends_at_most_max_models`: `solve` appends at most [`MinimalSolver::MAX_MODELS`] models and
 /// keeps what was in `out` before.
 pub fn appends_at_most_max_models<S: MinimalSolver>(
@@ -260,6 +295,13 @@ macro_rules! solver_conformance {
                 }
 
                 #[test]
+                fn accepts_inlier_samples(seed in 0u64..u64::MAX, sample_seed in 0u64..u64::MAX) {
+                    let scene = $crate::scene::generate(
+                        &$crate::scene::SceneParams::new($kind, 60, 0.0, 0.0), seed);
+                    $crate::solver::accepts_inlier_samples(&$make, &scene, sample_seed, 20)?;
+                }
+
+                #[test]
                 fn appends_at_most_max_models(seed in 0u64..u64::MAX, sample_seed in 0u64..u64::MAX) {
                     let scene = $crate::scene::generate(
                         &$crate::scene::SceneParams::new($kind, 60, 0.5, 0.5), seed);
@@ -339,5 +381,45 @@ mod tests {
         assert!(appends_at_most_max_models(&Broken { too_many: true }, &scene, 1).is_err());
         // Out-of-range indices must give nothing; the broken kernel ignores its sample.
         assert!(degenerate_sample_no_panic(&ok, &scene).is_err());
+    }
+
+    /// A kernel whose `sample_ok` rejects every sample: `recovers_planted_model` has nothing to
+    /// check, `accepts_inlier_samples` must fail it.
+    struct Refusing;
+
+    impl MinimalSolver for Refusing {
+        type Model = Matrix3<f64>;
+        const SAMPLE_SIZE: usize = 5;
+        const MAX_MODELS: usize = 1;
+        fn space(&self) -> Space {
+            Space::Bearings
+        }
+        fn sample_ok(&self, _: &Correspondences, _: &[usize]) -> bool {
+            false
+        }
+        fn solve(&self, _: &Correspondences, _: &[usize], _: &mut Vec<Matrix3<f64>>) {}
+        fn residuals(&self, _: &Matrix3<f64>, _: &Correspondences, out: &mut [f64]) {
+            out.fill(0.0);
+        }
+        fn residual(&self, _: &Matrix3<f64>, _: &Correspondences, _: usize) -> f64 {
+            0.0
+        }
+        fn to_two_view(&self, m: &Matrix3<f64>, _: &Correspondences, _: &[usize]) -> TwoViewModel {
+            TwoViewModel {
+                kind: ModelKind::Essential,
+                matrix: *m,
+                pose: None,
+            }
+        }
+    }
+
+    #[test]
+    fn a_kernel_that_refuses_every_sample_fails() {
+        let scene = generate(&SceneParams::new(SceneKind::General, 60, 0.0, 0.0), 4);
+        assert!(
+            recovers_planted_model(&Refusing, &scene, 1).is_ok(),
+            "the old hole"
+        );
+        assert!(accepts_inlier_samples(&Refusing, &scene, 1, 20).is_err());
     }
 }

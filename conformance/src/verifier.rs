@@ -84,6 +84,9 @@ pub struct VerifierBounds {
     pub detects_pure_rotation: bool,
     /// Whether the verifier names a planar scene ([`Outcome::Planar`]).
     pub detects_planar: bool,
+    /// The model kind a verified scene must get (`None`: any kind); a five-point verifier must
+    /// return an essential matrix, not a fundamental matrix that fits the same pixels.
+    pub model_kind: Option<ModelKind>,
 }
 
 impl VerifierBounds {
@@ -104,6 +107,7 @@ impl VerifierBounds {
             min_recall: 0.95,
             detects_pure_rotation: true,
             detects_planar: true,
+            model_kind: Some(ModelKind::Fundamental),
         }
     }
 
@@ -129,6 +133,7 @@ impl VerifierBounds {
             min_recall: 0.95,
             detects_pure_rotation: true,
             detects_planar: true,
+            model_kind: Some(ModelKind::Essential),
         }
     }
 
@@ -155,6 +160,7 @@ impl VerifierBounds {
             min_recall: 0.95,
             detects_pure_rotation: true,
             detects_planar: false,
+            model_kind: Some(ModelKind::PlanarEssential),
         }
     }
 
@@ -175,6 +181,7 @@ impl VerifierBounds {
             min_recall: 0.95,
             detects_pure_rotation: false,
             detects_planar: false,
+            model_kind: Some(ModelKind::Homography),
         }
     }
 
@@ -419,9 +426,73 @@ fn expect_outcome(
 }
 
 fn model_of<'a>(v: &'a Verification, scene: &Scene) -> Result<&'a TwoViewModel, TestCaseError> {
-    v.model
+    let model = v
+        .model
         .as_ref()
-        .ok_or_else(|| fail(format!("no model on {scene:?}")))
+        .ok_or_else(|| fail(format!("no model on {scene:?}")))?;
+    check_model(model).map_err(|m| fail(format!("{m} on {scene:?}")))?;
+    Ok(model)
+}
+
+/// The model itself, apart from how well it fits: finite and not zero (a zero F has Sampson
+/// error 0 on every pair), rank 2 for F and E, an invertible H, and for an essential matrix with a
+/// pose, the matrix of that pose (`E ∝ [t]ₓ R`, up to sign, within [`MODEL_POSE_TOLERANCE`]).
+///
+/// Errors: a message naming what is wrong.
+pub fn check_model(model: &TwoViewModel) -> Result<(), String> {
+    let m = &model.matrix;
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{:?} model with non-finite entries", model.kind));
+    }
+    let norm = m.norm();
+    if norm < 1e-9 {
+        return Err(format!("{:?} model is the zero matrix", model.kind));
+    }
+    let sv = m.singular_values();
+    let (hi, lo) = (sv.max(), sv.min());
+    match model.kind {
+        ModelKind::Fundamental | ModelKind::Essential | ModelKind::PlanarEssential => {
+            if lo > 1e-6 * hi {
+                return Err(format!(
+                    "{:?} model is not of rank 2 (singular values {sv:?})",
+                    model.kind
+                ));
+            }
+            // Two zero singular values: rank 1, no epipolar geometry.
+            let mid = sv.sum() - hi - lo;
+            if mid < 1e-6 * hi {
+                return Err(format!("{:?} model has rank 1 ({sv:?})", model.kind));
+            }
+        }
+        ModelKind::Homography => {
+            if lo < 1e-9 * hi {
+                return Err(format!("singular homography ({sv:?})"));
+            }
+        }
+        ModelKind::Rotation => {}
+    }
+    Ok(())
+}
+
+/// Largest Frobenius distance between an essential matrix and the matrix of its pose (both
+/// scaled to unit norm, sign chosen), on noise-free scenes.
+pub const MODEL_POSE_TOLERANCE: f64 = 1e-3;
+
+/// The Frobenius distance between `model`'s unit-norm matrix and `[t]ₓ R` of its pose (unit
+/// norm, the nearer sign); `None` without a pose or for other kinds.
+pub fn model_pose_mismatch(model: &TwoViewModel) -> Option<f64> {
+    if !matches!(
+        model.kind,
+        ModelKind::Essential | ModelKind::PlanarEssential
+    ) {
+        return None;
+    }
+    let pose = model.pose.as_ref()?;
+    let t = pose.translation.into_inner();
+    let tx = nalgebra::Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0);
+    let e = tx * pose.rotation.matrix();
+    let (a, b) = (model.matrix / model.matrix.norm(), e / e.norm());
+    Some((a - b).norm().min((a + b).norm()))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -439,7 +510,6 @@ pub fn recovers_planted_model(
     scene: &Scene,
     bounds: &VerifierBounds,
 ) -> Result<(), TestCaseError> {
-    let _ = bounds;
     if scene.noise_px != 0.0 {
         return Err(fail(format!(
             "recovers_planted_model needs a noise-free scene, got {scene:?}"
@@ -465,7 +535,24 @@ pub fn recovers_planted_model(
             scene.len() - scene.n_outliers()
         )));
     }
-    let err = model_error(model_of(&v, scene)?, scene).map_err(fail)?;
+    let model = model_of(&v, scene)?;
+    if let Some(kind) = bounds.model_kind {
+        if model.kind != kind {
+            return Err(fail(format!(
+                "{:?} model where the bounds expect {kind:?} on {scene:?}",
+                model.kind
+            )));
+        }
+    }
+    if let Some(d) = model_pose_mismatch(model) {
+        if d.is_nan() || d > MODEL_POSE_TOLERANCE {
+            return Err(fail(format!(
+                "the essential matrix is not the matrix of its pose ([t]x R, distance {d:.2e}) on \
+                 {scene:?}"
+            )));
+        }
+    }
+    let err = model_error(model, scene).map_err(fail)?;
     let deg = NOISE_FREE_ANGLE_RAD.to_degrees();
     check_error(err, deg, deg, NOISE_FREE_MODEL_PX, scene)
 }
@@ -1014,6 +1101,27 @@ mod tests {
     use topomap_traits::{Error, RelativePose, Result};
 
     use super::*;
+
+    #[test]
+    fn a_zero_or_rank_deficient_model_is_refused() {
+        let m = |kind, matrix| TwoViewModel {
+            kind,
+            matrix,
+            pose: None,
+        };
+        let zero = nalgebra::Matrix3::zeros();
+        assert!(check_model(&m(ModelKind::Fundamental, zero)).is_err());
+        assert!(check_model(&m(ModelKind::Fundamental, nalgebra::Matrix3::identity())).is_err());
+        let rank1 = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        assert!(check_model(&m(ModelKind::Essential, rank1)).is_err());
+        let rank2 = nalgebra::Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        check_model(&m(ModelKind::Essential, rank2)).unwrap();
+        assert!(check_model(&m(ModelKind::Homography, rank2)).is_err());
+        check_model(&m(ModelKind::Homography, nalgebra::Matrix3::identity())).unwrap();
+        let nan = nalgebra::Matrix3::from_element(f64::NAN);
+        assert!(check_model(&m(ModelKind::Homography, nan)).is_err());
+    }
+
     use crate::scene::{generate, sampson_bearing};
 
     // -----------------------------------------------------------------------------------------

@@ -77,6 +77,8 @@ pub enum Command {
     Evaluate(commands::evaluate::EvaluateArgs),
     /// Draw the map's graph as SVG.
     Export(commands::export::ExportArgs),
+    /// Copy a map (also one being built) into one consistent new file.
+    Backup(commands::backup::BackupArgs),
 }
 
 fn run(cli: &Cli) -> Result<Value> {
@@ -108,6 +110,7 @@ fn run(cli: &Cli) -> Result<Value> {
         Command::Edges(a) => commands::edges::run(a, &ctx),
         Command::Evaluate(a) => commands::evaluate::run(a, &ctx),
         Command::Export(a) => commands::export::run(a, &ctx),
+        Command::Backup(a) => commands::backup::run(a, &ctx),
     }
 }
 

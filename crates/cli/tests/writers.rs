@@ -289,3 +289,51 @@ fn a_reader_of_a_map_under_construction_hears_build_in_progress() {
         "{e}"
     );
 }
+
+#[test]
+fn a_live_map_is_backed_up_into_one_consistent_file() {
+    let tmp = TempDir::new("writers-backup");
+    let images = tmp.path().join("images");
+    let poses: Vec<_> = survey_poses().into_iter().take(6).collect();
+    render_set(&images, &poses);
+    let map = tmp.path().join("map.sqlite");
+    let spec = panorama_spec();
+    let online = [
+        "--quiet",
+        "build",
+        "--online",
+        "--images",
+        s(&images),
+        "--camera",
+        &spec,
+        "--map",
+        s(&map),
+    ];
+    let out = topomap(&online);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // While a writer holds the map, a backup still reads it.
+    let writer = SqliteStore::open(&map).unwrap();
+    let copy = tmp.path().join("copy.sqlite");
+    let v = topomap_json(&["backup", "--map", s(&map), "--to", s(&copy)]);
+    drop(writer);
+    assert!(v["images"].as_u64().unwrap() >= 1, "{v}");
+    assert!(!tmp.path().join("copy.sqlite-wal").exists());
+    assert_eq!(records(&copy), records(&map));
+    let store = SqliteStore::open_read_only(&copy).unwrap();
+    store.verify_integrity().unwrap();
+    assert_eq!(store.frames().unwrap().len(), poses.len());
+    drop(store);
+    // Never onto an existing file, the map included.
+    let before = std::fs::read(&map).unwrap();
+    for target in [&copy, &map] {
+        let out = topomap(&["backup", "--map", s(&map), "--to", s(target)]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(err.contains("exists"), "{err}");
+    }
+    assert_eq!(std::fs::read(&map).unwrap(), before);
+}

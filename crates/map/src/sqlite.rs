@@ -493,6 +493,49 @@ impl SqliteStore {
         closed
     }
 
+    /// A consistent copy of the map as one self-contained file at `to` (SQLite's `VACUUM INTO`:
+    /// the committed state at the start of the copy, whatever a writer does meanwhile, and no
+    /// `-wal` file to carry along). Works on a read-only store, so a live map can be backed up
+    /// while it is built. The copy is written beside `to` and renamed into place, so `to` is
+    /// never a partial file.
+    ///
+    /// Errors: `InvalidParameter` if `to` exists (never overwritten) or is this map; `Io` for
+    /// SQLite or file-system failures (a partial copy is removed).
+    pub fn backup_to(&self, to: &Path) -> Result<()> {
+        let shown = to.display().to_string();
+        if to.exists() {
+            return Err(Error::invalid(format!(
+                "backup {shown}: file exists; a backup never overwrites a file"
+            ))
+            .with_input(shown));
+        }
+        let name = to.file_name().ok_or_else(|| {
+            Error::invalid(format!("backup {shown}: not a file name")).with_input(shown.clone())
+        })?;
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(name);
+        tmp_name.push(format!(".tmp-{}", std::process::id()));
+        let tmp = to.with_file_name(tmp_name);
+        let _ = std::fs::remove_file(&tmp);
+        let tmp_text = tmp.to_str().ok_or_else(|| {
+            Error::invalid(format!("backup {shown}: the path is not UTF-8"))
+                .with_input(shown.clone())
+        })?;
+        let copied = self
+            .conn
+            .execute("VACUUM INTO ?1", [tmp_text])
+            .map_err(|e| sql_err(&self.label, &format!("cannot back up to {shown}"), e))
+            .and_then(|_| {
+                // `rename` would replace a file made meanwhile: link refuses one.
+                std::fs::hard_link(&tmp, to).map_err(|e| {
+                    Error::new(ErrorKind::Io, format!("backup {shown}: {e}"))
+                        .with_input(shown.clone())
+                })
+            });
+        let _ = std::fs::remove_file(&tmp);
+        copied
+    }
+
     /// Whether another process (or another store of this one) is writing the map file `path`
     /// now, described for a message (`process 1234 (topomap build …)`); `None` when nobody holds
     /// its writer lock. Readers use it to tell a map under construction from a damaged one.

@@ -1,6 +1,7 @@
 //! One module per subcommand; each has its clap `…Args` and a `run(&args, &Ctx) -> Result<Value>`
 //! that prints human text (unless `--json`) and returns the JSON object of the command.
 
+pub mod backup;
 pub mod build;
 pub mod cluster;
 pub mod common;
