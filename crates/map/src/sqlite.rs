@@ -493,6 +493,30 @@ impl SqliteStore {
         closed
     }
 
+    /// Caps the map file at about `max_bytes` for this connection (SQLite's `max_page_count`):
+    /// a write that would grow it further fails with `Io` ("… is full"), as on a full disk, and
+    /// changes nothing. For quotas, and for testing what a full disk does to a build. Returns the
+    /// limit in bytes as set (whole pages, at least the current size).
+    ///
+    /// Errors: `Io` for SQLite failures.
+    pub fn set_size_limit(&mut self, max_bytes: u64) -> Result<u64> {
+        let label = &self.label;
+        let page: i64 = self
+            .conn
+            .query_row("PRAGMA page_size", [], |r| r.get(0))
+            .map_err(|e| sql_err(label, "cannot read the page size", e))?;
+        let pages = i64::try_from(max_bytes).unwrap_or(i64::MAX) / page.max(1);
+        let set: i64 = self
+            .conn
+            .query_row(
+                &format!("PRAGMA max_page_count = {}", pages.max(1)),
+                [],
+                |r| r.get(0),
+            )
+            .map_err(|e| sql_err(label, "cannot set the size limit", e))?;
+        Ok(u64::try_from(set.saturating_mul(page)).unwrap_or(0))
+    }
+
     /// A consistent copy of the map as one self-contained file at `to` (SQLite's `VACUUM INTO`:
     /// the committed state at the start of the copy, whatever a writer does meanwhile, and no
     /// `-wal` file to carry along). Works on a read-only store, so a live map can be backed up
@@ -920,9 +944,15 @@ impl SqliteStore {
 /// A rusqlite error with its kind and a message naming the file and the context.
 fn sql_err(label: &str, context: &str, e: rusqlite::Error) -> Error {
     let kind = kind_of(&e);
+    let full = matches!(&e, rusqlite::Error::SqliteFailure(f, _) if f.code == ErrorCode::DiskFull);
+    let hint = if full {
+        " — the disk (or the map's size limit) is full; everything committed before is kept"
+    } else {
+        ""
+    };
     Error::wrap(SqliteFailure {
         kind,
-        message: format!("map {label}: {context}: {e}"),
+        message: format!("map {label}: {context}: {e}{hint}"),
         source: e,
     })
 }

@@ -311,3 +311,81 @@ fn match_similarity_is_checked() {
     assert_eq!(old.match_similarity, None);
     assert!(!config().to_json().contains("match_similarity"));
 }
+
+#[test]
+fn a_full_disk_stops_the_build_with_a_clear_error_and_keeps_every_reported_frame() {
+    let frames = frames();
+    // Batch: one transaction, so a full disk leaves no images at all.
+    let path = temp_path("full-batch");
+    {
+        let mut store = SqliteStore::create(&path).unwrap();
+        let small = std::fs::metadata(&path).unwrap().len().max(64 * 1024);
+        store.set_size_limit(small + 64 * 1024).unwrap();
+        let e = topomap_map::build::build_batch(
+            &mut store,
+            frames.clone(),
+            &BuildConfig {
+                online: false,
+                ..config()
+            },
+            &topomap_map::progress::Progress::new(true),
+        )
+        .unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Io, "{e}");
+        assert!(e.message().contains("full"), "{e}");
+    }
+    let store = SqliteStore::open_read_only(&path).unwrap();
+    assert_eq!(store.image_count().unwrap(), 0, "all or nothing");
+    store.verify_integrity().unwrap();
+    drop(store);
+    // Online: every frame before the full disk is in the map, with its decision.
+    // The whole sequence's map size, then half of it as the limit.
+    let whole = temp_path("full-whole");
+    {
+        let mut store = SqliteStore::create(&whole).unwrap();
+        run(&mut store, frames);
+        store.close().unwrap();
+    }
+    let size = std::fs::metadata(&whole).unwrap().len();
+    let _ = std::fs::remove_file(&whole);
+    let path = temp_path("full-online");
+    let mut reported = Vec::new();
+    {
+        let mut store = SqliteStore::create(&path).unwrap();
+        store.set_size_limit(size / 2).unwrap();
+        let mut b = OnlineBuilder::new(&mut store, &config(), &training(&frames)).unwrap();
+        let mut failed = None;
+        for f in frames.iter() {
+            match b.push(f) {
+                Ok(o) => reported.push((f.name.clone(), o)),
+                Err(e) => {
+                    failed = Some(e);
+                    break;
+                }
+            }
+        }
+        let e = failed.expect("half the map's size is reached by this sequence");
+        assert_eq!(e.kind(), ErrorKind::Io, "{e}");
+        assert!(e.message().contains("full"), "{e}");
+        assert!(!reported.is_empty());
+    }
+    let store = SqliteStore::open_read_only(&path).unwrap();
+    store.verify_integrity().unwrap();
+    let recorded: Vec<String> = store
+        .frames()
+        .unwrap()
+        .into_iter()
+        .map(|f| f.name)
+        .collect();
+    let names: Vec<String> = reported.iter().map(|(n, _)| n.clone()).collect();
+    assert_eq!(recorded, names, "every reported frame, nothing more");
+    let added = reported
+        .iter()
+        .filter(|(_, o)| matches!(o, FrameOutcome::Added { .. }))
+        .count();
+    assert_eq!(store.image_count().unwrap(), added);
+    drop(store);
+    for p in [temp_path("full-batch"), temp_path("full-online")] {
+        let _ = std::fs::remove_file(p);
+    }
+}
