@@ -14,6 +14,8 @@
 //! - [`camera`]: the [`CameraModel`](topomap_traits::CameraModel) suite.
 //! - [`solver`]: the [`MinimalSolver`](topomap_traits::MinimalSolver) kernel suite and
 //!   [`solver_conformance!`].
+//! - [`map_store`]: the [`MapStore`](topomap_traits::store::MapStore) suite and
+//!   [`map_store_conformance!`] (round trips, dense ids, failed calls change nothing, frames).
 //!
 //! ## Using it for your verifier
 //!
@@ -61,6 +63,7 @@ pub mod descriptors;
 pub mod features;
 pub mod graphs;
 pub mod index;
+pub mod map_store;
 pub mod matcher;
 pub mod planner;
 pub mod reducer;

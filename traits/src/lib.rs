@@ -37,6 +37,7 @@ pub mod error;
 pub mod features;
 pub mod graph;
 pub mod nav;
+pub mod store;
 pub mod two_view;
 
 pub use camera::CameraModel;

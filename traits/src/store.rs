@@ -1,0 +1,229 @@
+//! The map store: what a map holds and the [`MapStore`] trait every storage backend implements
+//! (the SQLite file of `topomap-map`, a server store), and whose contract
+//! `topomap-conformance`'s `map_store_conformance!` checks.
+//!
+//! A map holds (in one file for the SQLite default, `topomap_map::SqliteStore`):
+//! - **images** — node id (dense, `0, 1, 2, …` in insertion order; never reused), name (unique;
+//!   for folder builds the file name), camera spec (`CameraSpec`
+//!   text), image size and the SIFT feature set;
+//! - **edges** — similarity, tentative matches, inliers, verification outcome and relative pose,
+//!   stored once per unordered pair with `a < b` and the pose mapping `a`'s camera frame to `b`'s;
+//! - **places** (named labelings, e.g. the clusters of a normalized cut), **reductions** (named
+//!   kept sets, e.g. a CDS), **blobs** (the image index, the vocabulary) and **meta** (the
+//!   `BuildConfig` the map was built with, as JSON, and other keys).
+//!
+//! Every mutating call is one transaction: after a crash the map is as it was after the last
+//! completed call.
+
+use crate::{FeatureSet, Outcome, RelativePose, Result};
+
+/// A node of the map: the index of an image in insertion order.
+pub type NodeId = u32;
+
+/// An image of the map, without its features.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ImageRecord {
+    /// Node id.
+    pub id: NodeId,
+    /// Unique name (the file name for folder builds).
+    pub name: String,
+    /// Camera spec text (parses as a `CameraSpec`).
+    pub camera: String,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Number of features.
+    pub n_features: u32,
+}
+
+/// An image to add: everything of an [`ImageRecord`] but the id, and the features.
+#[derive(Debug, Clone, Copy)]
+pub struct NewImage<'a> {
+    /// Unique name.
+    pub name: &'a str,
+    /// Camera spec text.
+    pub camera: &'a str,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// The SIFT features.
+    pub features: &'a FeatureSet,
+}
+
+/// A frame of an online build to record with its decision ([`MapStore::add_frame`]).
+#[derive(Debug, Clone, Copy)]
+pub struct NewFrame<'a> {
+    /// The frame's unique name (the image's name when the frame becomes a node).
+    pub name: &'a str,
+    /// The node the frame matched (ignored when it is added as a new node).
+    pub node: NodeId,
+    /// Camera spec text of the frame.
+    pub camera: &'a str,
+    /// Frame width, pixels.
+    pub width: u32,
+    /// Frame height, pixels.
+    pub height: u32,
+    /// The features of a frame that matched, kept as the next frame's reference (only the latest
+    /// frame's are kept); `None` for an added frame (its image holds them).
+    pub features: Option<&'a FeatureSet>,
+    /// The links the frame stored, with the parallax the loop constraints weigh them by.
+    pub parallax: &'a [(NodeId, NodeId, f64)],
+}
+
+/// A recorded frame of an online build ([`MapStore::frames`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRecord {
+    /// Position in the sequence, from 0.
+    pub seq: u64,
+    /// The frame's name.
+    pub name: String,
+    /// The node the frame became (`added`) or matched.
+    pub node: NodeId,
+    /// Whether the frame became a new node.
+    pub added: bool,
+    /// Camera spec text.
+    pub camera: String,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// The links the frame stored, with their parallax.
+    pub parallax: Vec<(NodeId, NodeId, f64)>,
+}
+
+/// How an edge came to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EdgeKind {
+    /// A verified (or scored) image pair.
+    Pair,
+    /// The online builder's link between consecutive frames whose pair did not verify: the robot
+    /// drove from one to the other, so they are connected, but no geometry relates them.
+    Sequence,
+}
+
+/// An edge of the map (`a < b`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeRecord {
+    /// Lower node id.
+    pub a: NodeId,
+    /// Higher node id.
+    pub b: NodeId,
+    /// Similarity `S ≥ 0` under the map's measure (0 only for [`EdgeKind::Sequence`] links).
+    pub similarity: f64,
+    /// Tentative (ratio-test) matches.
+    pub tentative: u32,
+    /// Verified inliers.
+    pub inliers: u32,
+    /// How the verification ended (`None`: not verified).
+    pub outcome: Option<Outcome>,
+    /// Relative pose from `a`'s camera frame to `b`'s (`x_b = R x_a + t`, unit `t`), if any.
+    pub pose: Option<RelativePose>,
+    /// Pair or sequence link.
+    pub kind: EdgeKind,
+}
+
+/// Storage of a map. Implementations: `topomap_map::SqliteStore` (a file, or in memory).
+///
+/// Ids: a new image gets id [`MapStore::image_count`] (ids are dense and never reused), so links
+/// given with it may name that id. Errors carry a kind: `NotFound` for an unknown id or name,
+/// `InvalidParameter` for a duplicate name or a link to a missing node, `CorruptData` for a file
+/// that is not a map or holds undecodable data, `Unsupported` for a newer schema, `Io` for
+/// storage failures. A failed call changes nothing.
+pub trait MapStore: Send {
+    /// Short name of the backend (`"sqlite"`).
+    fn backend(&self) -> &str;
+    /// Schema version of the open map.
+    fn schema_version(&self) -> Result<u32>;
+
+    /// Adds an image and the `links` that touch it (the new id is the current
+    /// [`image_count`](MapStore::image_count)), in one transaction; returns the new id.
+    fn add_image(&mut self, image: &NewImage<'_>, links: &[EdgeRecord]) -> Result<NodeId>;
+    /// Adds images in one transaction (batch builds); returns their ids in order.
+    fn add_images(&mut self, images: &[NewImage<'_>]) -> Result<Vec<NodeId>>;
+    /// Inserts or replaces edges (keyed by `(a, b)`), in one transaction.
+    fn put_edges(&mut self, edges: &[EdgeRecord]) -> Result<()>;
+
+    /// Records an online frame with its decision, in one transaction: the frame as a new node
+    /// (`image`, its id the current [`image_count`](MapStore::image_count)) or as a match of
+    /// `frame.node` (`image` `None`), the `links` it stored, and the frame row. Returns the
+    /// frame's node.
+    ///
+    /// Errors: `InvalidParameter` for a frame name already recorded, a matched node that does not
+    /// exist, an image named otherwise than the frame, a bad link; `Unsupported` on a store
+    /// without frames.
+    fn add_frame(
+        &mut self,
+        frame: &NewFrame<'_>,
+        image: Option<&NewImage<'_>>,
+        links: &[EdgeRecord],
+    ) -> Result<NodeId>;
+    /// The recorded frames in sequence order (empty for maps built in batch or before frames
+    /// were recorded).
+    fn frames(&self) -> Result<Vec<FrameRecord>>;
+    /// The kept features of frame `seq` (a matched latest frame), if any.
+    fn frame_features(&self, seq: u64) -> Result<Option<FeatureSet>>;
+
+    /// A whole batch map into an empty store: the images (ids `0, 1, …` in order), the edges
+    /// between them and the meta values, so that a reader (or a crash) sees either no images or
+    /// the finished map. Backends should do it in one transaction (the SQLite store does); this
+    /// default runs the three steps one after another.
+    ///
+    /// Errors: `InvalidParameter` when the store already holds images; those of the steps.
+    fn add_map(
+        &mut self,
+        images: &[NewImage<'_>],
+        edges: &[EdgeRecord],
+        meta: &[(&str, &str)],
+    ) -> Result<Vec<NodeId>> {
+        let n = self.image_count()?;
+        if n > 0 {
+            return Err(crate::Error::invalid(format!(
+                "the map already holds {n} images; a batch map goes into an empty one"
+            )));
+        }
+        let ids = self.add_images(images)?;
+        self.put_edges(edges)?;
+        for (k, v) in meta {
+            self.set_meta(k, v)?;
+        }
+        Ok(ids)
+    }
+
+    /// Number of images.
+    fn image_count(&self) -> Result<usize>;
+    /// All images, by id.
+    fn images(&self) -> Result<Vec<ImageRecord>>;
+    /// The image called `name`, if any.
+    fn image_by_name(&self, name: &str) -> Result<Option<ImageRecord>>;
+    /// The features of image `id`.
+    fn features(&self, id: NodeId) -> Result<FeatureSet>;
+    /// All edges, sorted by `(a, b)`.
+    fn edges(&self) -> Result<Vec<EdgeRecord>>;
+
+    /// Replaces the labeling called `name` (one label per listed node).
+    fn set_places(&mut self, name: &str, labels: &[(NodeId, u32)]) -> Result<()>;
+    /// The labeling called `name`, sorted by node, if stored.
+    fn places(&self, name: &str) -> Result<Option<Vec<(NodeId, u32)>>>;
+    /// Replaces the kept set called `name`.
+    fn set_reduction(&mut self, name: &str, kept: &[NodeId]) -> Result<()>;
+    /// The kept set called `name`, ascending, if stored.
+    fn reduction(&self, name: &str) -> Result<Option<Vec<NodeId>>>;
+
+    /// Stores a named binary blob (the image index, the vocabulary), replacing any old one.
+    fn put_blob(&mut self, name: &str, bytes: &[u8]) -> Result<()>;
+    /// The blob called `name`, if stored.
+    fn blob(&self, name: &str) -> Result<Option<Vec<u8>>>;
+    /// Sets a text value (e.g. `"build_config"`, JSON).
+    fn set_meta(&mut self, key: &str, value: &str) -> Result<()>;
+    /// The text value of `key`, if set.
+    fn meta(&self, key: &str) -> Result<Option<String>>;
+
+    /// Who else is writing this map now, described for a message (`process 1234 (topomap build
+    /// …)`), where the backend can tell; `None` when nobody is (or the backend cannot say). Lets a
+    /// reader tell a map under construction from a damaged one.
+    fn writer(&self) -> Option<String> {
+        None
+    }
+}
