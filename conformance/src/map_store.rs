@@ -19,6 +19,8 @@ use topomap_traits::store::{EdgeKind, EdgeRecord, MapStore, NewFrame, NewImage, 
 use topomap_traits::{FeatureSet, Keypoint, Outcome, RelativePose, Sift};
 
 /// A feature set of `n` keypoints with seeded positions and descriptors.
+///
+/// Panics never: keypoints and descriptors are made in equal numbers (an empty set otherwise).
 pub fn features(n: usize, seed: u64) -> FeatureSet<Sift> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let keypoints = (0..n)
@@ -39,7 +41,9 @@ pub fn features(n: usize, seed: u64) -> FeatureSet<Sift> {
             Sift(d)
         })
         .collect();
-    FeatureSet::new(keypoints, descriptors).expect("as many keypoints as descriptors")
+    FeatureSet::new(keypoints, descriptors)
+        .or_else(|_| FeatureSet::new(Vec::new(), Vec::new()))
+        .unwrap_or_else(|_| unreachable!("an empty feature set is valid"))
 }
 
 /// The message of a failed call: what was called, and the store's error.
@@ -85,7 +89,7 @@ pub fn edges_among(n: NodeId, seed: u64) -> Vec<EdgeRecord> {
             out.push(EdgeRecord {
                 a,
                 b,
-                similarity: if k % 7 == 0 {
+                similarity: if k.is_multiple_of(7) {
                     0.0
                 } else {
                     0.1 + k as f64 / 7.0
@@ -93,7 +97,7 @@ pub fn edges_among(n: NodeId, seed: u64) -> Vec<EdgeRecord> {
                 tentative: 10 + k as u32,
                 inliers: k as u32,
                 outcome,
-                pose: (k % 2 == 0).then(|| pose(seed ^ k)),
+                pose: k.is_multiple_of(2).then(|| pose(seed ^ k)),
                 kind: if k % 5 == 4 {
                     EdgeKind::Sequence
                 } else {

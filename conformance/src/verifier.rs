@@ -536,16 +536,18 @@ pub fn recovers_planted_model(
         )));
     }
     let model = model_of(&v, scene)?;
-    if let Some(kind) = bounds.model_kind {
-        if model.kind != kind {
-            return Err(fail(format!(
-                "{:?} model where the bounds expect {kind:?} on {scene:?}",
-                model.kind
-            )));
-        }
+    if let Some(kind) = bounds.model_kind
+        && model.kind != kind
+    {
+        return Err(fail(format!(
+            "{:?} model where the bounds expect {kind:?} on {scene:?}",
+            model.kind
+        )));
     }
-    if let Some(d) = model_pose_mismatch(model) {
-        if d.is_nan() || d > MODEL_POSE_TOLERANCE {
+    if let Some(d) = model_pose_mismatch(model)
+        && (d.is_nan() || d > MODEL_POSE_TOLERANCE)
+    {
+        {
             return Err(fail(format!(
                 "the essential matrix is not the matrix of its pose ([t]x R, distance {d:.2e}) on \
                  {scene:?}"

@@ -153,23 +153,6 @@ fn killed_online_build_keeps_every_reported_image() {
     );
 }
 
-/// Image and edge records of a map, for byte-for-byte comparisons.
-fn map_records(
-    map: &std::path::Path,
-) -> (
-    Vec<(String, String, u32, u32, u32)>,
-    Vec<topomap_map::EdgeRecord>,
-) {
-    let store = SqliteStore::open_read_only(map).unwrap();
-    let images = store
-        .images()
-        .unwrap()
-        .into_iter()
-        .map(|i| (i.name, i.camera, i.width, i.height, i.n_features))
-        .collect();
-    (images, store.edges().unwrap())
-}
-
 #[test]
 fn killed_and_resumed_online_build_stores_the_edges_of_an_uninterrupted_one() {
     let tmp = TempDir::new("resume");

@@ -14,16 +14,7 @@ fn small_map(tmp: &TempDir) -> (std::path::PathBuf, std::path::PathBuf) {
     let poses: Vec<_> = survey_poses().into_iter().take(4).collect();
     render_all(&office(), &poses, &images);
     let map = tmp.path().join("map.sqlite");
-    let spec = panorama_spec();
-    topomap_json(&[
-        "build",
-        "--images",
-        s(&images),
-        "--camera",
-        &spec,
-        "--map",
-        s(&map),
-    ]);
+    topomap_json(&strs(&build_args(&images, &map, false))[1..]);
     (map, images)
 }
 
@@ -226,19 +217,9 @@ fn online_json_prints_a_line_per_frame_as_it_is_stored() {
     let poses: Vec<_> = survey_poses().into_iter().take(5).collect();
     render_all(&office(), &poses, &images);
     let map = tmp.path().join("online.sqlite");
-    let spec = panorama_spec();
-    let out = topomap(&[
-        "--json",
-        "--quiet",
-        "build",
-        "--online",
-        "--images",
-        s(&images),
-        "--camera",
-        &spec,
-        "--map",
-        s(&map),
-    ]);
+    let mut args = vec!["--json".to_string()];
+    args.extend(build_args(&images, &map, true));
+    let out = topomap(&strs(&args));
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     let lines: Vec<serde_json::Value> = text
@@ -279,16 +260,7 @@ fn truncated_files_and_images_of_another_size_are_skipped_with_their_reason() {
         .save(images.join("small.png"))
         .unwrap();
     let map = tmp.path().join("map.sqlite");
-    let spec = panorama_spec();
-    let v = topomap_json(&[
-        "build",
-        "--images",
-        s(&images),
-        "--camera",
-        &spec,
-        "--map",
-        s(&map),
-    ]);
+    let v = topomap_json(&strs(&build_args(&images, &map, false))[1..]);
     let skipped: Vec<(String, String)> = v["skipped"]
         .as_array()
         .unwrap()

@@ -13,7 +13,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::*;
-use topomap_map::{EdgeRecord, MapStore, SqliteStore};
+use topomap_map::{MapStore, SqliteStore};
 
 fn rounds() -> usize {
     std::env::var("TOPOMAP_WRITER_RUNS")
@@ -64,18 +64,6 @@ fn wait_all(children: Vec<Child>) -> Vec<Done> {
     done
 }
 
-/// Everything a map holds that a build writes: image records and edge records.
-fn records(map: &Path) -> (Vec<(String, String, u32, u32, u32)>, Vec<EdgeRecord>) {
-    let store = SqliteStore::open_read_only(map).unwrap();
-    let images = store
-        .images()
-        .unwrap()
-        .into_iter()
-        .map(|i| (i.name, i.camera, i.width, i.height, i.n_features))
-        .collect();
-    (images, store.edges().unwrap())
-}
-
 /// A refused writer's message: it names the map and says it is in use (or, when it came after
 /// the winner had finished, that the batch map is not new).
 fn assert_refused(d: &Done, map: &Path) {
@@ -103,32 +91,17 @@ fn concurrent_batch_builds_leave_one_builder_and_its_map() {
     let images = tmp.path().join("images");
     let poses: Vec<_> = survey_poses().into_iter().take(8).collect();
     render_set(&images, &poses);
-    let spec = panorama_spec();
-    let build = |map: &Path| -> Vec<String> {
-        [
-            "--quiet",
-            "build",
-            "--images",
-            s(&images),
-            "--camera",
-            &spec,
-            "--map",
-            s(map),
-        ]
-        .iter()
-        .map(|a| a.to_string())
-        .collect()
-    };
+    let build = |map: &Path| build_args(&images, map, false);
     let reference = tmp.path().join("reference.sqlite");
     let args = build(&reference);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let args = strs(&args);
     let out = topomap(&args);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let want = records(&reference);
+    let want = map_records(&reference);
     assert_eq!(want.0.len(), 8);
     assert!(!want.1.is_empty());
 
@@ -136,7 +109,7 @@ fn concurrent_batch_builds_leave_one_builder_and_its_map() {
     for round in 0..rounds() {
         let map = tmp.path().join(format!("map{round}.sqlite"));
         let args = build(&map);
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let args = strs(&args);
         let children: Vec<Child> = (0..3).map(|_| spawn(&args)).collect();
         let done = wait_all(children);
         let winners: Vec<&Done> = done.iter().filter(|d| d.code == Some(0)).collect();
@@ -154,7 +127,7 @@ fn concurrent_batch_builds_leave_one_builder_and_its_map() {
             busy += usize::from(d.stderr.contains("in use by another writer"));
         }
         assert_eq!(
-            records(&map),
+            map_records(&map),
             want,
             "round {round}: the map is the reference's"
         );
@@ -182,23 +155,7 @@ fn concurrent_online_builds_never_misattribute() {
             dir
         })
         .collect();
-    let spec = panorama_spec();
-    let build = |dir: &Path, map: &Path| -> Vec<String> {
-        [
-            "--quiet",
-            "build",
-            "--online",
-            "--images",
-            s(dir),
-            "--camera",
-            &spec,
-            "--map",
-            s(map),
-        ]
-        .iter()
-        .map(|a| a.to_string())
-        .collect()
-    };
+    let build = |dir: &Path, map: &Path| build_args(dir, map, true);
     let mut refused = 0;
     for round in 0..rounds() {
         let map = tmp.path().join(format!("map{round}.sqlite"));
@@ -218,7 +175,7 @@ fn concurrent_online_builds_never_misattribute() {
         let reference = tmp.path().join(format!("reference{round}.sqlite"));
         for w in &winners {
             let args = build(&folders[w.index], &reference);
-            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let args = strs(&args);
             let out = topomap(&args);
             assert!(
                 out.status.success(),
@@ -227,8 +184,8 @@ fn concurrent_online_builds_never_misattribute() {
             );
         }
         assert_eq!(
-            records(&map),
-            records(&reference),
+            map_records(&map),
+            map_records(&reference),
             "round {round}: robots {:?} succeeded; the shared map is theirs in turn",
             winners.iter().map(|w| w.index).collect::<Vec<_>>()
         );
@@ -297,18 +254,8 @@ fn a_live_map_is_backed_up_into_one_consistent_file() {
     let poses: Vec<_> = survey_poses().into_iter().take(6).collect();
     render_set(&images, &poses);
     let map = tmp.path().join("map.sqlite");
-    let spec = panorama_spec();
-    let online = [
-        "--quiet",
-        "build",
-        "--online",
-        "--images",
-        s(&images),
-        "--camera",
-        &spec,
-        "--map",
-        s(&map),
-    ];
+    let online = build_args(&images, &map, true);
+    let online = strs(&online);
     let out = topomap(&online);
     assert!(
         out.status.success(),
@@ -322,7 +269,7 @@ fn a_live_map_is_backed_up_into_one_consistent_file() {
     drop(writer);
     assert!(v["images"].as_u64().unwrap() >= 1, "{v}");
     assert!(!tmp.path().join("copy.sqlite-wal").exists());
-    assert_eq!(records(&copy), records(&map));
+    assert_eq!(map_records(&copy), map_records(&map));
     let store = SqliteStore::open_read_only(&copy).unwrap();
     store.verify_integrity().unwrap();
     assert_eq!(store.frames().unwrap().len(), poses.len());

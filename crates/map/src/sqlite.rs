@@ -721,7 +721,12 @@ impl SqliteStore {
             ));
         }
         self.check_integrity()?;
-        for table in TABLES {
+        let frames: &[&str] = if version >= FRAMES_VERSION {
+            &["frames"]
+        } else {
+            &[]
+        };
+        for table in TABLES.iter().chain(frames) {
             let found: Option<i64> = self
                 .conn
                 .query_row(
@@ -735,23 +740,6 @@ impl SqliteStore {
                 return Err(Error::new(
                     ErrorKind::CorruptData,
                     format!("map {label}: table `{table}` is missing (schema version {version})"),
-                ));
-            }
-        }
-        if version >= FRAMES_VERSION {
-            let found: Option<i64> = self
-                .conn
-                .query_row(
-                    "SELECT 1 FROM sqlite_schema WHERE type = 'table' AND name = 'frames'",
-                    [],
-                    |r| r.get(0),
-                )
-                .optional()
-                .map_err(not_sqlite)?;
-            if found.is_none() {
-                return Err(Error::new(
-                    ErrorKind::CorruptData,
-                    format!("map {label}: table `frames` is missing (schema version {version})"),
                 ));
             }
         }

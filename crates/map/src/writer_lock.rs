@@ -212,11 +212,9 @@ impl Drop for FileGuard {
                 slot.shared == 0
             }
         };
-        if unlock {
-            if let Some(f) = &slot.file {
-                // An unlock error leaves the lock to the descriptor's close or the process's exit.
-                let _ = f.unlock();
-            }
+        if unlock && let Some(f) = &slot.file {
+            // An unlock error leaves the lock to the descriptor's close or the process's exit.
+            let _ = f.unlock();
         }
         slot.users = slot.users.saturating_sub(1);
         if slot.users == 0 {
@@ -232,10 +230,10 @@ impl Drop for FileGuard {
 pub(crate) fn writer_of(path: &Path) -> Option<Option<u32>> {
     let key = key_of(path).ok()?;
     let mut slots = slots();
-    if let Some(slot) = slots.get(&key) {
-        if slot.held || slot.shared > 0 {
-            return Some(Some(std::process::id()));
-        }
+    if let Some(slot) = slots.get(&key)
+        && (slot.held || slot.shared > 0)
+    {
+        return Some(Some(std::process::id()));
     }
     // Probe with the slot's descriptor when stores of this process use the file (closing another
     // would drop their locks), with a descriptor of its own otherwise.

@@ -353,7 +353,7 @@ fn a_full_disk_stops_the_build_with_a_clear_error_and_keeps_every_reported_frame
     {
         let mut store = SqliteStore::create(&path).unwrap();
         store.set_size_limit(size / 2).unwrap();
-        let mut b = OnlineBuilder::new(&mut store, &config(), &training(&frames)).unwrap();
+        let mut b = OnlineBuilder::new(&mut store, &config(), &training(frames)).unwrap();
         let mut failed = None;
         for f in frames.iter() {
             match b.push(f) {

@@ -184,6 +184,49 @@ pub fn topomap_usage(args: &[&str], needles: &[&str]) -> String {
     err
 }
 
+/// What a build writes into a map: image records (name, camera, width, height, features) and
+/// edge records, for record-for-record comparisons.
+pub type MapRecords = (
+    Vec<(String, String, u32, u32, u32)>,
+    Vec<topomap_map::EdgeRecord>,
+);
+
+/// The [`MapRecords`] of the map file `map`.
+pub fn map_records(map: &Path) -> MapRecords {
+    use topomap_map::MapStore;
+    let store = topomap_map::SqliteStore::open_read_only(map).unwrap();
+    let images = store
+        .images()
+        .unwrap()
+        .into_iter()
+        .map(|i| (i.name, i.camera, i.width, i.height, i.n_features))
+        .collect();
+    (images, store.edges().unwrap())
+}
+
+/// The arguments of `topomap --quiet build [--online] --images IMAGES --camera <the panorama
+/// spec> --map MAP`.
+pub fn build_args(images: &Path, map: &Path, online: bool) -> Vec<String> {
+    let mut v: Vec<String> = vec!["--quiet".into(), "build".into()];
+    if online {
+        v.push("--online".into());
+    }
+    for (flag, value) in [
+        ("--images", s(images).to_string()),
+        ("--camera", panorama_spec()),
+        ("--map", s(map).to_string()),
+    ] {
+        v.push(flag.into());
+        v.push(value);
+    }
+    v
+}
+
+/// `args` as `&str`s.
+pub fn strs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
 /// Keys of a JSON object, sorted.
 pub fn keys(v: &serde_json::Value) -> Vec<String> {
     let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
