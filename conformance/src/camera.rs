@@ -96,6 +96,45 @@ pub fn round_trip(camera: &dyn CameraModel, u: f64, v: f64) -> Result<(), TestCa
     Ok(())
 }
 
+/// Contract statement `image_axes_follow_the_frame`: the camera frame is x right, y down, z
+/// forward, so a step right in the image (u + δ) turns the bearing `b` to the right (towards
+/// `ŷ × b`) and a step down (v + δ) turns it down (towards `ŷ`'s part across `b`), δ = 0.5 px.
+/// A mirrored or upside-down camera is consistent with itself (it round-trips) and fails here.
+/// Bearings within 10° of the vertical axis are skipped (right and down are not defined there).
+pub fn image_axes_follow_the_frame(
+    camera: &dyn CameraModel,
+    u: f64,
+    v: f64,
+) -> Result<(), TestCaseError> {
+    let p = pixel_at(camera, u, v, EDGE_MARGIN_PX + 1.0);
+    let (Ok(b), Ok(br), Ok(bd)) = (
+        camera.bearing(p),
+        camera.bearing(Point2::new(p.x + 0.5, p.y)),
+        camera.bearing(Point2::new(p.x, p.y + 0.5)),
+    ) else {
+        return Err(TestCaseError::fail(format!("no bearing near {p:?}")));
+    };
+    let down = Vector3::y();
+    if b.dot(&down).abs() > 10f64.to_radians().cos() {
+        return Ok(());
+    }
+    let right = down.cross(&b);
+    let across = down - b.into_inner() * b.dot(&down);
+    let (dr, dd) = (
+        (br.into_inner() - *b).dot(&right),
+        (bd.into_inner() - *b).dot(&across),
+    );
+    prop_assert!(
+        dr > 0.0,
+        "a step right of {p:?} turns the bearing {b:?} left ({dr:e}): image x must be camera right"
+    );
+    prop_assert!(
+        dd > 0.0,
+        "a step down from {p:?} turns the bearing {b:?} up ({dd:e}): image y must be camera down"
+    );
+    Ok(())
+}
+
 /// Contract statement `bearings_are_unit`: `bearing(p)` has norm 1 within 1e-12.
 ///
 /// `u, v` ∈ [0, 1] are mapped by [`pixel_at`] onto the whole image rectangle (no margin); the
@@ -321,6 +360,14 @@ macro_rules! camera_conformance {
                 }
 
                 #[test]
+                fn image_axes_follow_the_frame(
+                    u in $crate::camera::fraction(),
+                    v in $crate::camera::fraction(),
+                ) {
+                    $crate::camera::image_axes_follow_the_frame(camera(), u, v)?;
+                }
+
+                #[test]
                 fn bearings_are_unit(
                     u in $crate::camera::fraction(),
                     v in $crate::camera::fraction(),
@@ -362,4 +409,68 @@ macro_rules! camera_conformance {
     ($name:ident, $camera:expr $(,)?) => {
         $crate::camera_conformance!(@impl $name, $camera, []);
     };
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::scene::SyntheticPinhole;
+    use nalgebra::Unit;
+
+    /// A camera whose image is mirrored (`flip_x`) or upside down (`flip_y`): consistent with
+    /// itself, wrong about the frame.
+    #[derive(Debug)]
+    struct Flipped {
+        inner: SyntheticPinhole,
+        flip_x: bool,
+        flip_y: bool,
+    }
+
+    impl Flipped {
+        fn flip(&self, d: &Vector3<f64>) -> Vector3<f64> {
+            let sx = if self.flip_x { -1.0 } else { 1.0 };
+            let sy = if self.flip_y { -1.0 } else { 1.0 };
+            Vector3::new(sx * d.x, sy * d.y, d.z)
+        }
+    }
+
+    impl CameraModel for Flipped {
+        fn name(&self) -> &str {
+            "flipped"
+        }
+        fn width(&self) -> u32 {
+            self.inner.width()
+        }
+        fn height(&self) -> u32 {
+            self.inner.height()
+        }
+        fn bearing(&self, p: Point2<f64>) -> topomap_traits::Result<Unit<Vector3<f64>>> {
+            let b = self.inner.bearing(p)?;
+            Ok(Unit::new_unchecked(self.flip(&b)))
+        }
+        fn project(&self, d: &Vector3<f64>) -> Option<Point2<f64>> {
+            self.inner.project(&self.flip(d))
+        }
+        fn angular_resolution(&self) -> f64 {
+            self.inner.angular_resolution()
+        }
+    }
+
+    #[test]
+    fn mirrored_and_upside_down_cameras_fail_the_axes_and_pass_the_round_trip() {
+        image_axes_follow_the_frame(&SyntheticPinhole::STANDARD, 0.3, 0.6).unwrap();
+        for (flip_x, flip_y) in [(true, false), (false, true), (true, true)] {
+            let cam = Flipped {
+                inner: SyntheticPinhole::STANDARD,
+                flip_x,
+                flip_y,
+            };
+            round_trip(&cam, 0.3, 0.6).unwrap();
+            assert!(
+                image_axes_follow_the_frame(&cam, 0.3, 0.6).is_err(),
+                "flip x {flip_x}, y {flip_y} passed"
+            );
+        }
+    }
 }
