@@ -198,8 +198,7 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         )
         .with_input(out.display().to_string()));
     }
-    for suffix in ["", "-wal", "-shm"] {
-        let p = PathBuf::from(format!("{}{suffix}", map_path.display()));
+    for p in SqliteStore::files_of(&map_path) {
         if p.exists() {
             std::fs::remove_file(&p).map_err(|e| io_err(&p, "cannot replace", e))?;
         }

@@ -119,8 +119,10 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => {
             use clap::error::ErrorKind as K;
-            let usage = !matches!(e.kind(), K::DisplayHelp | K::DisplayVersion)
-                && !matches!(e.kind(), K::DisplayHelpOnMissingArgumentOrSubcommand);
+            let usage = !matches!(
+                e.kind(),
+                K::DisplayHelp | K::DisplayVersion | K::DisplayHelpOnMissingArgumentOrSubcommand
+            );
             // `--json` anywhere before a `--` (the parse failed, so the flag is read by hand).
             let json = std::env::args()
                 .skip(1)

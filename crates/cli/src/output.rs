@@ -108,6 +108,28 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+/// Checks that the folder a new file `path` goes into exists (`.` for a bare file name).
+///
+/// Errors: `NotFound` as `"<label>: folder … does not exist (create it first)"`, with `path` as
+/// the input.
+pub fn check_folder_of(label: &str, path: &Path) -> Result<()> {
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if parent.is_dir() {
+        return Ok(());
+    }
+    Err(Error::new(
+        ErrorKind::NotFound,
+        format!(
+            "{label}: folder {} does not exist (create it first)",
+            parent.display()
+        ),
+    )
+    .with_input(path.display().to_string()))
+}
+
 /// Checks an output path before any work: it must not be one of the command's `inputs` (the map,
 /// an image, a truth file — the same file under any name), not a folder, in an existing folder,
 /// and an existing file there is overwritten only if it already holds `kind` (or with `force`).
@@ -135,20 +157,7 @@ pub fn check_output(
     if out.is_dir() {
         return bad(format!("{flag} {shown} is a folder, not a file"));
     }
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    if !parent.is_dir() {
-        return Err(Error::new(
-            ErrorKind::NotFound,
-            format!(
-                "{flag} {shown}: folder {} does not exist (create it first)",
-                parent.display()
-            ),
-        )
-        .with_input(shown.clone()));
-    }
+    check_folder_of(&format!("{flag} {shown}"), out)?;
     if out.exists() && !force {
         let mut head = vec![0u8; 512];
         let n = std::fs::File::open(out)

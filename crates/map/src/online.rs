@@ -128,25 +128,6 @@ struct Ctx<'a> {
     cameras: &'a [AnyCamera],
 }
 
-/// The record of `frame` with its decision (`node`), the features kept for a match, and the
-/// parallax of its links.
-fn frame_record<'a>(
-    frame: &'a Extracted,
-    node: NodeId,
-    features: Option<&'a FeatureSet>,
-    parallax: &'a [(NodeId, NodeId, f64)],
-) -> NewFrame<'a> {
-    NewFrame {
-        name: &frame.name,
-        node,
-        camera: &frame.camera,
-        width: frame.width,
-        height: frame.height,
-        features,
-        parallax,
-    }
-}
-
 /// Mixed into the seed of a frame's verification against the previous frame.
 const PREVIOUS_FRAME_SEED: u64 = 0x7072_6576_6672_616d;
 
@@ -342,9 +323,7 @@ impl<'s> OnlineBuilder<'s> {
             features: &frame.features,
         };
         if new_id == 0 {
-            let id =
-                self.store
-                    .add_frame(&frame_record(frame, new_id, None, &[]), Some(&new), &[])?;
+            let id = self.store_frame(frame, new_id, None, Some(&new), &[], &[])?;
             self.commit_image(id, frame, camera.clone())?;
             self.prev = Some(id);
             self.last_frame = Some((frame.features.clone(), camera));
@@ -419,19 +398,14 @@ impl<'s> OnlineBuilder<'s> {
                 _ => None,
             };
             // The frame with its decision and its link, in one transaction.
-            let with_parallax: Vec<(NodeId, NodeId, f64)> = links
-                .iter()
-                .zip(&parallax)
-                .map(|(l, &p)| (l.a, l.b, p))
-                .collect();
-            self.store.add_frame(
-                &frame_record(frame, matched, Some(&frame.features), &with_parallax),
+            self.store_frame(
+                frame,
+                matched,
+                Some(&frame.features),
                 None,
                 &links,
+                &parallax,
             )?;
-            for (l, &p) in links.iter().zip(&parallax) {
-                self.edges.insert(l, p);
-            }
             if let Some(r) = report {
                 self.loops.add(r);
             }
@@ -469,16 +443,7 @@ impl<'s> OnlineBuilder<'s> {
             }
         }
         let report = self.edges.judge(&mut links, &parallaxes);
-        let with_parallax: Vec<(NodeId, NodeId, f64)> = links
-            .iter()
-            .zip(&parallaxes)
-            .map(|(l, &p)| (l.a, l.b, p))
-            .collect();
-        let id = self.store.add_frame(
-            &frame_record(frame, new_id, None, &with_parallax),
-            Some(&new),
-            &links,
-        )?;
+        let id = self.store_frame(frame, new_id, None, Some(&new), &links, &parallaxes)?;
         if id != new_id {
             return Err(Error::new(
                 ErrorKind::CorruptData,
@@ -486,9 +451,6 @@ impl<'s> OnlineBuilder<'s> {
             ));
         }
         self.commit_image(id, frame, camera.clone())?;
-        for (l, &p) in links.iter().zip(&parallaxes) {
-            self.edges.insert(l, p);
-        }
         self.loops.add(report);
         let linked_to = self.prev;
         self.prev = Some(id);
@@ -508,6 +470,39 @@ impl<'s> OnlineBuilder<'s> {
     /// Image pairs verified so far.
     pub fn pairs_verified(&self) -> usize {
         self.pairs_verified
+    }
+
+    /// Records `frame` with its decision (`node`; `image` when it becomes a new node, `features`
+    /// kept for a match) and its `links` (one parallax each) in one transaction, then takes the
+    /// links into the in-memory link set. Returns the frame's node as the store gave it.
+    fn store_frame(
+        &mut self,
+        frame: &Extracted,
+        node: NodeId,
+        features: Option<&FeatureSet>,
+        image: Option<&NewImage<'_>>,
+        links: &[EdgeRecord],
+        parallax: &[f64],
+    ) -> Result<NodeId> {
+        let with_parallax: Vec<(NodeId, NodeId, f64)> = links
+            .iter()
+            .zip(parallax)
+            .map(|(l, &p)| (l.a, l.b, p))
+            .collect();
+        let record = NewFrame {
+            name: &frame.name,
+            node,
+            camera: &frame.camera,
+            width: frame.width,
+            height: frame.height,
+            features,
+            parallax: &with_parallax,
+        };
+        let id = self.store.add_frame(&record, image, links)?;
+        for (l, &p) in links.iter().zip(parallax) {
+            self.edges.insert(l, p);
+        }
+        Ok(id)
     }
 
     /// In-memory state after the store committed image `id`.

@@ -87,7 +87,7 @@
 
 use std::collections::HashSet;
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
@@ -558,6 +558,17 @@ impl SqliteStore {
             });
         let _ = std::fs::remove_file(&tmp);
         copied
+    }
+
+    /// The files a map at `path` may occupy: the map file and SQLite's `-wal` and `-shm`
+    /// sidecars (for removing or replacing a map whole).
+    pub fn files_of(path: &Path) -> [PathBuf; 3] {
+        let with = |suffix: &str| {
+            let mut p = path.as_os_str().to_owned();
+            p.push(suffix);
+            PathBuf::from(p)
+        };
+        [path.to_path_buf(), with("-wal"), with("-shm")]
     }
 
     /// Whether another process (or another store of this one) is writing the map file `path`
@@ -1183,6 +1194,17 @@ fn replace_set(
     Ok(())
 }
 
+/// Sets the meta value `key` (inserted or replaced) on `conn` (a connection or a transaction).
+fn set_meta_in(conn: &Connection, label: &str, key: &str, value: &str) -> Result<()> {
+    conn.execute(
+        "INSERT INTO meta (key, value) VALUES (?1, ?2)
+         ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+        params![key, value],
+    )
+    .map_err(|e| sql_err(label, &format!("cannot set `{key}`"), e))?;
+    Ok(())
+}
+
 fn insert_edges(tx: &rusqlite::Transaction<'_>, label: &str, edges: &[EdgeRecord]) -> Result<()> {
     let mut stmt = tx
         .prepare_cached(UPSERT_EDGE)
@@ -1359,12 +1381,7 @@ impl MapStore for SqliteStore {
         let ids = insert_images(&tx, label, 0, images)?;
         insert_edges(&tx, label, edges)?;
         for (key, value) in meta {
-            tx.execute(
-                "INSERT INTO meta (key, value) VALUES (?1, ?2)
-                 ON CONFLICT (key) DO UPDATE SET value = excluded.value",
-                params![key, value],
-            )
-            .map_err(|e| sql_err(label, &format!("cannot set `{key}`"), e))?;
+            set_meta_in(&tx, label, key, value)?;
         }
         tx.commit()
             .map_err(|e| sql_err(label, "cannot commit the map", e))?;
@@ -1434,9 +1451,11 @@ impl MapStore for SqliteStore {
             parallax.extend_from_slice(&p.to_le_bytes());
         }
         let err = |e| sql_err(label, &format!("cannot record frame `{}`", frame.name), e);
-        // Only the latest frame keeps its features.
+        // Only the latest frame keeps its features: only the previous one can hold any (a lookup
+        // by the primary key, not a scan of every frame).
         tx.execute(
-            "UPDATE frames SET features = NULL WHERE features IS NOT NULL",
+            "UPDATE frames SET features = NULL
+             WHERE seq = (SELECT max(seq) FROM frames) AND features IS NOT NULL",
             [],
         )
         .map_err(err)?;
@@ -1732,14 +1751,7 @@ impl MapStore for SqliteStore {
     fn set_meta(&mut self, key: &str, value: &str) -> Result<()> {
         self.check_writable(&format!("set `{key}`"))?;
         let label = self.label.as_str();
-        self.conn
-            .execute(
-                "INSERT INTO meta (key, value) VALUES (?1, ?2)
-                 ON CONFLICT (key) DO UPDATE SET value = excluded.value",
-                params![key, value],
-            )
-            .map_err(|e| sql_err(label, &format!("cannot set `{key}`"), e))?;
-        Ok(())
+        set_meta_in(&self.conn, label, key, value)
     }
 
     fn meta(&self, key: &str) -> Result<Option<String>> {

@@ -106,22 +106,7 @@ impl FileGuard {
     /// this one) holds it, naming that process where the system says; `Io` if the file cannot be
     /// opened or locked.
     pub(crate) fn writer(path: &Path) -> Result<FileGuard> {
-        let key = key_of(path)?;
-        let mut slots = slots();
-        let slot = slots.entry(key.clone()).or_default();
-        slot.users += 1;
-        let locked = lock_slot(slot, path);
-        drop(slots);
-        // Registered above: on an error the guard releases the registration like any guard.
-        let guard = FileGuard {
-            key,
-            role: if locked.is_ok() {
-                Role::Exclusive
-            } else {
-                Role::Reader
-            },
-        };
-        locked.map(|()| guard)
+        Self::locked(path, Role::Exclusive)
     }
 
     /// Takes a shared writer lock of the existing file `path` without waiting: shared writers
@@ -131,30 +116,34 @@ impl FileGuard {
     /// Errors: [`ErrorKind::Busy`] when an exclusive writer holds the file; `Io` as
     /// [`FileGuard::writer`].
     pub(crate) fn shared_writer(path: &Path) -> Result<FileGuard> {
+        Self::locked(path, Role::Shared)
+    }
+
+    /// Registers a store of `path` and takes the lock of `role` (a writer role).
+    fn locked(path: &Path, role: Role) -> Result<FileGuard> {
         let key = key_of(path)?;
         let mut slots = slots();
         let slot = slots.entry(key.clone()).or_default();
         slot.users += 1;
-        let locked = lock_slot_shared(slot, path);
+        let locked = lock_slot(slot, path, role);
         drop(slots);
+        // Registered above: on an error the guard releases the registration like any guard.
         let guard = FileGuard {
             key,
-            role: if locked.is_ok() {
-                Role::Shared
-            } else {
-                Role::Reader
-            },
+            role: if locked.is_ok() { role } else { Role::Reader },
         };
         locked.map(|()| guard)
     }
 }
 
-/// Takes (or joins) the shared writer lock of `slot`'s file.
-fn lock_slot_shared(slot: &mut Slot, path: &Path) -> Result<()> {
-    if slot.held {
+/// Takes the exclusive lock of `slot`'s file, or takes or joins its shared lock (`role`),
+/// opening the slot's descriptor on first use.
+fn lock_slot(slot: &mut Slot, path: &Path, role: Role) -> Result<()> {
+    let exclusive = role == Role::Exclusive;
+    if slot.held || (exclusive && slot.shared > 0) {
         return Err(busy(path, Some(std::process::id())));
     }
-    if slot.shared > 0 {
+    if !exclusive && slot.shared > 0 {
         slot.shared += 1;
         return Ok(());
     }
@@ -164,30 +153,18 @@ fn lock_slot_shared(slot: &mut Slot, path: &Path) -> Result<()> {
     let Some(file) = slot.file.as_ref() else {
         return Err(io(path, std::io::Error::other("no descriptor")));
     };
-    match file.try_lock_shared() {
-        Ok(()) => {
-            slot.shared = 1;
-            Ok(())
-        }
-        Err(TryLockError::WouldBlock) => Err(busy(path, holder_pid(file))),
-        Err(TryLockError::Error(e)) => Err(io(path, e)),
-    }
-}
-
-/// Takes the writer lock of `slot`'s file (opening its descriptor on first use).
-fn lock_slot(slot: &mut Slot, path: &Path) -> Result<()> {
-    if slot.held || slot.shared > 0 {
-        return Err(busy(path, Some(std::process::id())));
-    }
-    if slot.file.is_none() {
-        slot.file = Some(File::open(path).map_err(|e| io(path, e))?);
-    }
-    let Some(file) = slot.file.as_ref() else {
-        return Err(io(path, std::io::Error::other("no descriptor")));
+    let taken = if exclusive {
+        file.try_lock()
+    } else {
+        file.try_lock_shared()
     };
-    match file.try_lock() {
+    match taken {
         Ok(()) => {
-            slot.held = true;
+            if exclusive {
+                slot.held = true;
+            } else {
+                slot.shared = 1;
+            }
             Ok(())
         }
         Err(TryLockError::WouldBlock) => Err(busy(path, holder_pid(file))),

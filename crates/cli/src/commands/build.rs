@@ -17,7 +17,7 @@ use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
 use crate::camera_arg::parse_camera;
 use crate::commands::common::context;
-use crate::output::{Ctx, print_json};
+use crate::output::{Ctx, check_folder_of, print_json};
 
 /// Frames the online vocabulary is trained on (at most).
 pub const ONLINE_TRAINING_FRAMES: usize = 32;
@@ -125,30 +125,15 @@ fn check_map_path(map: &Path) -> Result<()> {
         );
     }
     if !map.exists() {
-        let parent = match map.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        if !parent.is_dir() {
-            return bad(
-                ErrorKind::NotFound,
-                format!(
-                    "map {name}: folder {} does not exist (create it first)",
-                    parent.display()
-                ),
-            );
-        }
+        check_folder_of(&format!("map {name}"), map)?;
     }
     Ok(())
 }
 
 /// Removes a map file this run created and its SQLite sidecars (`-wal`, `-shm`).
 fn remove_map_files(map: &Path) {
-    let _ = std::fs::remove_file(map);
-    for suffix in ["-wal", "-shm"] {
-        let mut p = map.as_os_str().to_owned();
-        p.push(suffix);
-        let _ = std::fs::remove_file(PathBuf::from(p));
+    for p in SqliteStore::files_of(map) {
+        let _ = std::fs::remove_file(p);
     }
 }
 
