@@ -9,6 +9,13 @@
 //! topomap_conformance::camera_conformance!(my_camera, SyntheticPinhole::STANDARD);
 //! // A camera with a limited field of view can also check that it sees nothing where it is blind:
 //! topomap_conformance::camera_conformance!(my_pinhole, SyntheticPinhole::STANDARD, blind = |d| d.z <= 0.0);
+//! // And that it looks where its calibration says (here 640×480, f = 500, centre (319.5, 239.5)):
+//! use topomap_conformance::camera::Reference;
+//! topomap_conformance::camera_conformance!(
+//!     my_calibrated_pinhole,
+//!     SyntheticPinhole::STANDARD,
+//!     reference = Reference::pinhole((640, 480), (500.0, 500.0), (319.5, 239.5), [0.0; 5])
+//! );
 //! # fn main() {}
 //! ```
 //!
@@ -246,6 +253,158 @@ pub fn behind_is_none(
     Ok(())
 }
 
+/// Calibration points a camera must agree with: pixels and the directions they see, stated
+/// independently of the implementation (from a calibration target, or from the documented formula
+/// of a standard model by the constructors below). A camera can be consistent with itself (it
+/// round-trips, its axes point the right way) and still be wrong about where it looks: a wrong
+/// principal point, focal length or azimuth offset. [`agrees_with_reference`] catches those.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// Pixels and the directions (any non-zero length, camera frame) they see.
+    pub points: Vec<(Point2<f64>, Vector3<f64>)>,
+    /// Largest accepted distance between `project(direction)` and the pixel, pixels.
+    pub tolerance_px: f64,
+    /// Largest accepted angle between `bearing(pixel)` and the direction, radians.
+    pub tolerance_rad: f64,
+}
+
+/// Tolerance of the standard references, pixels (their angular tolerance is this over the focal
+/// length): far below any calibration error that matters, far above floating-point noise.
+pub const REFERENCE_TOLERANCE_PX: f64 = 1e-5;
+
+/// Fractions of the image's width and height where the standard references put their points.
+const REFERENCE_GRID: [f64; 7] = [0.02, 0.15, 0.3, 0.5, 0.65, 0.8, 0.97];
+
+impl Reference {
+    /// A perspective camera with OpenCV's Brown–Conrady distortion `[k1, k2, k3, p1, p2]` (all
+    /// zero: none): a normalized point `(x, y)` is distorted to
+    /// `x_d = x(1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x y + p2 (r² + 2x²)`,
+    /// `y_d = y(1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2y²) + 2 p2 x y` and seen at pixel
+    /// `(cx + fx x_d, cy + fy y_d)`; the direction is `(x, y, 1)`. Points on a grid over the image
+    /// (undistorted positions), those that land inside the image.
+    pub fn pinhole(
+        size: (u32, u32),
+        focal: (f64, f64),
+        principal_point: (f64, f64),
+        distortion: [f64; 5],
+    ) -> Reference {
+        let ((w, h), (fx, fy), (cx, cy)) = (size, focal, principal_point);
+        let [k1, k2, k3, p1, p2] = distortion;
+        let mut points = Vec::new();
+        for &fu in &REFERENCE_GRID {
+            for &fv in &REFERENCE_GRID {
+                let x = (fu * (f64::from(w) - 1.0) - cx) / fx;
+                let y = (fv * (f64::from(h) - 1.0) - cy) / fy;
+                let r2 = x * x + y * y;
+                let radial = 1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2;
+                let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+                let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+                let p = Point2::new(cx + fx * xd, cy + fy * yd);
+                if inside(p, w, h) {
+                    points.push((p, Vector3::new(x, y, 1.0)));
+                }
+            }
+        }
+        Reference {
+            points,
+            tolerance_px: REFERENCE_TOLERANCE_PX,
+            tolerance_rad: REFERENCE_TOLERANCE_PX / fx.min(fy),
+        }
+    }
+
+    /// A 360° cylindrical panorama: column `u` has azimuth `ψ = azimuth_offset + 2π u / width`
+    /// (0 forward, π/2 right), row `v` sees `(sin ψ, (v − cy)/focal_v, cos ψ)`.
+    pub fn cylindrical(size: (u32, u32), focal_v: f64, cy: f64, azimuth_offset: f64) -> Reference {
+        let (w, h) = size;
+        let mut points = Vec::new();
+        for &fu in &REFERENCE_GRID {
+            for &fv in &REFERENCE_GRID {
+                let (u, v) = (fu * (f64::from(w) - 1.0), fv * (f64::from(h) - 1.0));
+                let psi = azimuth_offset + std::f64::consts::TAU * u / f64::from(w);
+                let d = Vector3::new(psi.sin(), (v - cy) / focal_v, psi.cos());
+                points.push((Point2::new(u, v), d));
+            }
+        }
+        Reference {
+            points,
+            tolerance_px: REFERENCE_TOLERANCE_PX,
+            tolerance_rad: REFERENCE_TOLERANCE_PX / focal_v,
+        }
+    }
+
+    /// A full-sphere equirectangular image: longitude `λ = 2π(u + 0.5)/width − π` (0 forward,
+    /// positive to the right), latitude `φ = π(v + 0.5)/height − π/2` (positive down), direction
+    /// `(cos φ sin λ, sin φ, cos φ cos λ)`. Rows near the poles are left out.
+    pub fn equirectangular(size: (u32, u32)) -> Reference {
+        use std::f64::consts::{FRAC_PI_2, PI, TAU};
+        let (w, h) = size;
+        let mut points = Vec::new();
+        for &fu in &REFERENCE_GRID {
+            for &fv in &REFERENCE_GRID[1..REFERENCE_GRID.len() - 1] {
+                let (u, v) = (fu * (f64::from(w) - 1.0), fv * (f64::from(h) - 1.0));
+                let lambda = TAU * (u + 0.5) / f64::from(w) - PI;
+                let phi = PI * (v + 0.5) / f64::from(h) - FRAC_PI_2;
+                let d = Vector3::new(
+                    phi.cos() * lambda.sin(),
+                    phi.sin(),
+                    phi.cos() * lambda.cos(),
+                );
+                points.push((Point2::new(u, v), d));
+            }
+        }
+        Reference {
+            points,
+            tolerance_px: REFERENCE_TOLERANCE_PX,
+            tolerance_rad: REFERENCE_TOLERANCE_PX * TAU / f64::from(w),
+        }
+    }
+}
+
+fn inside(p: Point2<f64>, w: u32, h: u32) -> bool {
+    p.x >= 0.0 && p.y >= 0.0 && p.x <= f64::from(w) - 1.0 && p.y <= f64::from(h) - 1.0
+}
+
+/// Optional property `agrees_with_reference`: every reference pixel's bearing points along its
+/// direction, and every reference direction projects to its pixel (columns modulo the width when
+/// the camera wraps), within the reference's tolerances. Catches a wrong principal point, focal
+/// length or azimuth offset, which the self-consistency properties cannot see. A reference without
+/// points fails (it would test nothing).
+pub fn agrees_with_reference(
+    camera: &dyn CameraModel,
+    reference: &Reference,
+) -> Result<(), TestCaseError> {
+    prop_assert!(!reference.points.is_empty(), "the reference has no points");
+    for (p, d) in &reference.points {
+        let b = camera.bearing(*p);
+        prop_assert!(b.is_ok(), "bearing({p:?}) failed: {:?}", b.err());
+        let Ok(b) = b else { return Ok(()) };
+        let a = angle(&b, d);
+        prop_assert!(
+            a <= reference.tolerance_rad,
+            "bearing({p:?}) = {b:?} is {a:e} rad from the reference direction {d:?} (tolerance {:e})",
+            reference.tolerance_rad
+        );
+        let q = camera.project(d);
+        prop_assert!(
+            q.is_some(),
+            "project({d:?}) is None, the reference sees pixel {p:?}"
+        );
+        let Some(q) = q else { return Ok(()) };
+        let mut dx = q.x - p.x;
+        if camera.wraps_horizontally() {
+            let w = f64::from(camera.width());
+            dx = (dx + 0.5 * w).rem_euclid(w) - 0.5 * w;
+        }
+        let err = dx.hypot(q.y - p.y);
+        prop_assert!(
+            err <= reference.tolerance_px,
+            "project({d:?}) = {q:?} is {err:e} px from the reference pixel {p:?} (tolerance {:e})",
+            reference.tolerance_px
+        );
+    }
+    Ok(())
+}
+
 /// A fraction in `[0, 1]` for [`pixel_at`], with the ends and the middle drawn more often.
 pub fn fraction() -> BoxedStrategy<f64> {
     prop_oneof![
@@ -320,6 +479,8 @@ pub fn blind_direction(blind: fn(&Vector3<f64>) -> bool) -> BoxedStrategy<Vector
 ///   `project_then_bearing_is_same_direction`.
 /// - `camera_conformance!(name, expr, blind = |d| d.z <= 0.0)`: also `behind_is_none` on random
 ///   directions for which the predicate (a non-capturing closure on `&Vector3<f64>`) is true.
+/// - `…, reference = Reference::pinhole(…))` (after `blind`, when both are given): also
+///   `agrees_with_reference` on the calibration points of a [`Reference`].
 ///
 /// The expression is evaluated inside the generated module with `use super::*;`, so it may use the
 /// names imported where the macro is called. It must have a `'static` type implementing
@@ -327,7 +488,7 @@ pub fn blind_direction(blind: fn(&Vector3<f64>) -> bool) -> BoxedStrategy<Vector
 /// [`config`] (64 unless `PROPTEST_CASES` is set).
 #[macro_export]
 macro_rules! camera_conformance {
-    (@impl $name:ident, $camera:expr, [$($blind:expr)?]) => {
+    (@impl $name:ident, $camera:expr, [$($blind:expr)?], [$($reference:expr)?]) => {
         mod $name {
             #[allow(unused_imports)]
             use super::*;
@@ -350,6 +511,16 @@ macro_rules! camera_conformance {
             ) -> ::core::result::Result<(), $crate::proptest::test_runner::TestCaseError> {
                 $crate::camera::angular_resolution_positive(camera())
             }
+
+            $(
+                #[test]
+                #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+                fn agrees_with_reference(
+                ) -> ::core::result::Result<(), $crate::proptest::test_runner::TestCaseError> {
+                    let reference: $crate::camera::Reference = $reference;
+                    $crate::camera::agrees_with_reference(camera(), &reference)
+                }
+            )?
 
             $crate::proptest::proptest! {
                 #![proptest_config($crate::camera::config())]
@@ -403,11 +574,17 @@ macro_rules! camera_conformance {
             }
         }
     };
+    ($name:ident, $camera:expr, blind = $blind:expr, reference = $reference:expr $(,)?) => {
+        $crate::camera_conformance!(@impl $name, $camera, [$blind], [$reference]);
+    };
+    ($name:ident, $camera:expr, reference = $reference:expr $(,)?) => {
+        $crate::camera_conformance!(@impl $name, $camera, [], [$reference]);
+    };
     ($name:ident, $camera:expr, blind = $blind:expr $(,)?) => {
-        $crate::camera_conformance!(@impl $name, $camera, [$blind]);
+        $crate::camera_conformance!(@impl $name, $camera, [$blind], []);
     };
     ($name:ident, $camera:expr $(,)?) => {
-        $crate::camera_conformance!(@impl $name, $camera, []);
+        $crate::camera_conformance!(@impl $name, $camera, [], []);
     };
 }
 
@@ -457,6 +634,35 @@ mod tests {
         }
     }
 
+    fn standard_reference() -> Reference {
+        Reference::pinhole((640, 480), (500.0, 500.0), (319.5, 239.5), [0.0; 5])
+    }
+
+    #[test]
+    fn a_wrong_principal_point_or_focal_length_fails_the_reference_only() {
+        agrees_with_reference(&SyntheticPinhole::STANDARD, &standard_reference()).unwrap();
+        for (dcx, dcy, df) in [(2.0, 0.0, 0.0), (0.0, -0.5, 0.0), (0.0, 0.0, 5.0)] {
+            let cam = SyntheticPinhole {
+                cx: 319.5 + dcx,
+                cy: 239.5 + dcy,
+                focal: 500.0 + df,
+                ..SyntheticPinhole::STANDARD
+            };
+            round_trip(&cam, 0.3, 0.6).unwrap();
+            image_axes_follow_the_frame(&cam, 0.3, 0.6).unwrap();
+            assert!(
+                agrees_with_reference(&cam, &standard_reference()).is_err(),
+                "cx {dcx:+}, cy {dcy:+}, f {df:+} passed"
+            );
+        }
+        // A reference with no points tests nothing and fails.
+        let empty = Reference {
+            points: vec![],
+            ..standard_reference()
+        };
+        assert!(agrees_with_reference(&SyntheticPinhole::STANDARD, &empty).is_err());
+    }
+
     #[test]
     fn mirrored_and_upside_down_cameras_fail_the_axes_and_pass_the_round_trip() {
         image_axes_follow_the_frame(&SyntheticPinhole::STANDARD, 0.3, 0.6).unwrap();
@@ -471,6 +677,7 @@ mod tests {
                 image_axes_follow_the_frame(&cam, 0.3, 0.6).is_err(),
                 "flip x {flip_x}, y {flip_y} passed"
             );
+            assert!(agrees_with_reference(&cam, &standard_reference()).is_err());
         }
     }
 }

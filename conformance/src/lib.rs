@@ -16,6 +16,8 @@
 //!   [`solver_conformance!`].
 //! - [`map_store`]: the [`MapStore`](topomap_traits::store::MapStore) suite and
 //!   [`map_store_conformance!`] (round trips, dense ids, failed calls change nothing, frames).
+//! - [`navigator`]: the [`Navigator`](topomap_traits::Navigator) suite in a synthetic room and
+//!   [`navigator_conformance!`].
 //!
 //! ## Using it for your verifier
 //!
@@ -65,6 +67,7 @@ pub mod graphs;
 pub mod index;
 pub mod map_store;
 pub mod matcher;
+pub mod navigator;
 pub mod planner;
 pub mod reducer;
 pub mod rooms;

@@ -39,7 +39,7 @@ fn fail_then_recover(
     failures: usize,
 ) -> Vec<topomap_traits::NavStep> {
     let pose = Pose::new(3.0, 2.0, 0.0);
-    let mut steps = vec![nav.step(&fx.world.view(&pose, 1, 30), None).unwrap()];
+    let mut steps = vec![nav.step(&fx.world.room.view(&pose, 1, 30), None).unwrap()];
     for k in 0..failures {
         let v = if k % 2 == 0 {
             empty()
@@ -50,7 +50,7 @@ fn fail_then_recover(
         steps.push(nav.step(&v, Some(&Motion::STOP)).unwrap());
     }
     steps.push(
-        nav.step(&fx.world.view(&pose, 2, 30), Some(&Motion::STOP))
+        nav.step(&fx.world.room.view(&pose, 2, 30), Some(&Motion::STOP))
             .unwrap(),
     );
     steps
@@ -114,7 +114,7 @@ fn lost_without_any_match_and_found_again() {
             assert_eq!(s.motion, Motion::STOP);
         }
         let s = nav
-            .step(&fx.world.view(&Pose::new(2.0, 1.0, 0.3), 4, 30), None)
+            .step(&fx.world.room.view(&Pose::new(2.0, 1.0, 0.3), 4, 30), None)
             .unwrap();
         assert_eq!(s.status, NavStatus::Driving, "{name}");
         assert_eq!(s.location, Some(Fixture::node(2, 1)), "{name}");
@@ -137,7 +137,9 @@ fn heading_filter_follows_the_robot_turning_in_place() {
     let mut worst: f64 = 0.0;
     for k in 0..12 {
         let odo = (k > 0).then_some(&turn);
-        let s = nav.step(&fx.world.view(&pose, 100 + k, 30), odo).unwrap();
+        let s = nav
+            .step(&fx.world.room.view(&pose, 100 + k, 30), odo)
+            .unwrap();
         let sub = s.subgoal.expect("a subgoal");
         let truth = pose.bearing_to(&fx.poses[sub]);
         assert_eq!(s.status, NavStatus::Driving);
@@ -165,7 +167,9 @@ fn commanded_turn_is_used_without_odometry() {
     let mut nav = SubgoalNavigator::new(fx.map.clone(), perception(), goal, params).unwrap();
     let mut pose = Pose::new(5.0, 1.5, -2.0);
     for k in 0..6 {
-        let s = nav.step(&fx.world.view(&pose, 200 + k, 30), None).unwrap();
+        let s = nav
+            .step(&fx.world.room.view(&pose, 200 + k, 30), None)
+            .unwrap();
         let sub = s.subgoal.unwrap();
         if k >= 1 {
             let err = wrap_angle(s.heading.unwrap() - pose.bearing_to(&fx.poses[sub]));
@@ -208,7 +212,7 @@ fn bad_inputs_are_errors_naming_the_input() {
     assert!(msg(e).contains("edge (0, 1)"));
     // Non-finite odometry and keypoints.
     let mut nav = subgoal(&fx, 3);
-    let view = fx.world.view(&Pose::new(2.0, 2.0, 0.0), 1, 30);
+    let view = fx.world.room.view(&Pose::new(2.0, 2.0, 0.0), 1, 30);
     let bad = Motion {
         turn: f64::NAN,
         direction: 0.0,
