@@ -299,10 +299,39 @@ fn check_whole(bytes: &[u8], format: Option<ImageFormat>, name: &str) -> Result<
             if find_last(b"IEND").is_none() {
                 return truncated("no PNG IEND chunk");
             }
-            Ok(())
+            check_png_palette(bytes, name)
         }
         _ => Ok(()),
     }
+}
+
+/// A PNG's `PLTE` chunk must hold 1–256 RGB entries (a length that is a multiple of 3, at most
+/// 768; PNG specification, 11.2.3). The png crate (0.18.1) panics on other lengths
+/// (image-rs/image-png#694); the panic is caught, but the file is refused here first with the
+/// reason. Walks the chunk list from the signature up to `IEND` or the first chunk that does not
+/// fit (the decoder reports those).
+fn check_png_palette(bytes: &[u8], name: &str) -> Result<()> {
+    let mut pos = 8usize;
+    while let Some(head) = bytes.get(pos..pos + 8) {
+        let len = u32::from_be_bytes([head[0], head[1], head[2], head[3]]) as usize;
+        let kind = &head[4..8];
+        if kind == b"PLTE" && (len == 0 || !len.is_multiple_of(3) || len > 768) {
+            return Err(err(
+                ErrorKind::CorruptData,
+                format!(
+                    "image {name} is damaged: its PNG palette has {len} bytes, not 1–256 RGB                      entries (a multiple of 3 up to 768)"
+                ),
+            ));
+        }
+        if kind == b"IEND" {
+            break;
+        }
+        let Some(next) = pos.checked_add(12).and_then(|p| p.checked_add(len)) else {
+            break;
+        };
+        pos = next;
+    }
+    Ok(())
 }
 
 fn decode_unguarded(bytes: &[u8], limits: &ImageLimits, name: &str) -> Result<GrayImage> {
@@ -748,6 +777,38 @@ mod tests {
         );
         chunk(&mut v, b"IEND", &[]);
         v
+    }
+
+    /// A 1×1 8-bit paletted PNG with a `PLTE` chunk of `palette` bytes.
+    fn paletted_png(palette: &[u8]) -> Vec<u8> {
+        let mut v = b"\x89PNG\r\n\x1a\n".to_vec();
+        chunk(&mut v, b"IHDR", &[0, 0, 0, 1, 0, 0, 0, 1, 8, 3, 0, 0, 0]);
+        chunk(&mut v, b"PLTE", palette);
+        // One row: filter byte 0, palette index 0 (a stored zlib block, as in `png_header`).
+        chunk(
+            &mut v,
+            b"IDAT",
+            &[
+                0x78, 0x01, 0x01, 0x02, 0x00, 0xfd, 0xff, 0, 0, 0x00, 0x02, 0x00, 0x01,
+            ],
+        );
+        chunk(&mut v, b"IEND", &[]);
+        v
+    }
+
+    #[test]
+    fn a_png_palette_of_a_wrong_length_is_refused_before_the_decoder_panics() {
+        // Found by the image_decode fuzz target: png 0.18.1 panics on a PLTE of 4 bytes.
+        let good = decode_gray(&paletted_png(&[255, 0, 0]), &ImageLimits::default()).unwrap();
+        assert_eq!((good.width(), good.height()), (1, 1));
+        for len in [0usize, 1, 4, 5, 769, 771] {
+            let e = decode_gray(&paletted_png(&vec![7; len]), &ImageLimits::default()).unwrap_err();
+            assert_eq!(e.kind(), ErrorKind::CorruptData, "{len}: {e}");
+            assert!(
+                e.message().contains(&format!("palette has {len} bytes")),
+                "{e}"
+            );
+        }
     }
 
     #[test]
