@@ -15,7 +15,9 @@
 //! - [`solver`]: the [`MinimalSolver`](topomap_traits::MinimalSolver) kernel suite and
 //!   [`solver_conformance!`].
 //! - [`map_store`]: the [`MapStore`](topomap_traits::store::MapStore) suite and
-//!   [`map_store_conformance!`] (round trips, dense ids, failed calls change nothing, frames).
+//!   [`map_store_conformance!`] (round trips, dense ids, failed calls change nothing, frames,
+//!   `NEW_NODE` links; with a [`StoreSite`](map_store::StoreSite): concurrent writers, readers
+//!   during writes, a writer process killed with SIGKILL, damage detection).
 //! - [`navigator`]: the [`Navigator`](topomap_traits::Navigator) suite in a synthetic room and
 //!   [`navigator_conformance!`].
 //!

@@ -1,6 +1,9 @@
 //! The [`MapStore`] suite: every record round-trips exactly, ids are dense, a failed call changes
-//! nothing, frames keep their decisions, and (for stores a second handle can open) two writers
-//! sharing a map lose nothing and misattribute nothing.
+//! nothing, frames keep their decisions, [`NEW_NODE`] names a new image in its links; and for
+//! stores with a [`StoreSite`] (a file, a server database) several writers at once lose and
+//! misattribute nothing, readers during writes see whole writes, a writer killed with SIGKILL loses
+//! nothing it reported, and damage (changed features, a newer schema, another application's data)
+//! is detected.
 //!
 //! [`map_store_conformance!`](crate::map_store_conformance) turns the properties into tests for
 //! any store: its expression makes a new, empty store.
@@ -15,7 +18,7 @@
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use topomap_traits::store::{EdgeKind, EdgeRecord, MapStore, NewFrame, NewImage, NodeId};
+use topomap_traits::store::{EdgeKind, EdgeRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId};
 use topomap_traits::{FeatureSet, Keypoint, Outcome, RelativePose, Sift};
 
 /// A feature set of `n` keypoints with seeded positions and descriptors.
@@ -369,38 +372,535 @@ pub fn failed_calls_change_nothing(store: &mut dyn MapStore) -> Result<(), Strin
     Ok(())
 }
 
+/// Links naming [`NEW_NODE`] are stored with the new image's id, for `add_image` and for
+/// `add_frame` with an image; a matched frame's link naming it is refused. Errors: a message.
+pub fn new_node_names_the_new_image(store: &mut dyn MapStore) -> Result<(), String> {
+    let e = ctx;
+    let f = features(9, 21);
+    store
+        .add_images(&[image("a", &f), image("b", &f)])
+        .map_err(e("add_images"))?;
+    let template = edges_among(2, 9)[0].clone();
+    let link = |a| EdgeRecord {
+        a,
+        b: NEW_NODE,
+        ..template.clone()
+    };
+    let id = store
+        .add_image(&image("c", &f), &[link(0), link(1)])
+        .map_err(e("add_image with NEW_NODE"))?;
+    let frame = |name| NewFrame {
+        name,
+        node: 0,
+        camera: "equirect",
+        width: 64,
+        height: 32,
+        features: None,
+        parallax: &[],
+    };
+    let fid = store
+        .add_frame(&frame("d"), Some(&image("d", &f)), &[link(2)])
+        .map_err(e("add_frame with NEW_NODE"))?;
+    if (id, fid) != (2, 3) {
+        return Err(format!("new ids {:?}, expected (2, 3)", (id, fid)));
+    }
+    let want: Vec<(NodeId, NodeId)> = vec![(0, 2), (1, 2), (2, 3)];
+    let got: Vec<(NodeId, NodeId)> = store
+        .edges()
+        .map_err(e("edges"))?
+        .iter()
+        .map(|x| (x.a, x.b))
+        .collect();
+    if got != want {
+        return Err(format!(
+            "NEW_NODE links stored as {got:?}, expected {want:?}"
+        ));
+    }
+    if store.add_frame(&frame("g"), None, &[link(1)]).is_ok() {
+        return Err("a matched frame's link to NEW_NODE was accepted".into());
+    }
+    Ok(())
+}
+
+/// Where a store keeps its map, for the properties that need more than one handle on it: several
+/// writers, readers during writes, a writer killed in another process, damage behind the store's
+/// back. A file for SQLite, a database (and map name) on a server for a server store.
+///
+/// The suite makes a site with [`new_site`](StoreSite::new_site) (a fresh, unused location) and
+/// re-creates it in a child process from [`location`](StoreSite::location) with
+/// [`at`](StoreSite::at).
+pub trait StoreSite: Sync + Sized {
+    /// A fresh location nobody uses (the suite calls `create` on it next).
+    fn new_site() -> topomap_traits::Result<Self>;
+    /// The site at `location` (as [`location`](StoreSite::location) printed it).
+    fn at(location: &str) -> topomap_traits::Result<Self>;
+    /// The location as text (a path, a URL).
+    fn location(&self) -> String;
+    /// Creates the empty map and returns its first writer.
+    fn create(&self) -> topomap_traits::Result<Box<dyn MapStore>>;
+    /// Another writer on the map, one that may write beside others (every call its own
+    /// transaction, ids allocated by the store).
+    fn open_shared(&self) -> topomap_traits::Result<Box<dyn MapStore>>;
+    /// A reader of the map.
+    fn open_reader(&self) -> topomap_traits::Result<Box<dyn MapStore>>;
+    /// Damages the stored features of image `id` behind the store's back (one byte changed).
+    fn damage_features(&self, id: NodeId) -> topomap_traits::Result<()>;
+    /// Marks the map as written by a newer schema than this build knows.
+    fn make_newer(&self) -> topomap_traits::Result<()>;
+    /// Replaces the map by data of another application at the same location (for a file: a
+    /// database that is not a map).
+    fn make_foreign(&self) -> topomap_traits::Result<()>;
+    /// Removes the map and whatever the site made (best effort).
+    fn remove(&self);
+}
+
+/// The features writer `w` stores as its `i`-th image.
+fn writer_features(w: usize, i: usize) -> FeatureSet<Sift> {
+    features(5 + (w * 7 + i) % 11, (w as u64) << 32 | i as u64)
+}
+
+/// The link writer `w` stores from its image `i − 1` (id `prev`) to its image `i` (id `b`).
+fn writer_link(w: usize, i: usize, prev: NodeId, b: NodeId) -> EdgeRecord {
+    EdgeRecord {
+        a: prev,
+        b,
+        similarity: (w * 1000 + i) as f64 / 8.0,
+        tentative: i as u32,
+        inliers: w as u32,
+        outcome: Some(Outcome::Verified),
+        pose: Some(pose((w * 1000 + i) as u64)),
+        kind: EdgeKind::Pair,
+    }
+}
+
+/// Checks a map written by writers `0..writers`, each of which stored images `w{w}-{i}` for
+/// `i < counts[w]` (features [`writer_features`]) each linked to its predecessor
+/// ([`writer_link`]): every image present once with its features, every link joining the right
+/// images with the right record, nothing else, ids dense.
+fn check_writers_map(store: &dyn MapStore, counts: &[usize]) -> Result<(), String> {
+    let e = ctx;
+    let images = store.images().map_err(e("images"))?;
+    let total: usize = counts.iter().sum();
+    if images.len() != total {
+        return Err(format!("{} images stored, {total} written", images.len()));
+    }
+    let mut id_of = std::collections::HashMap::new();
+    for (k, im) in images.iter().enumerate() {
+        if im.id as usize != k {
+            return Err(format!("ids are not dense: image {k} has id {}", im.id));
+        }
+        id_of.insert(im.name.clone(), im.id);
+    }
+    let mut want = Vec::new();
+    for (w, &n) in counts.iter().enumerate() {
+        for i in 0..n {
+            let name = format!("w{w}-{i}");
+            let Some(&id) = id_of.get(&name) else {
+                return Err(format!("image {name} was written but is missing"));
+            };
+            let f = store.features(id).map_err(e("features"))?;
+            let mine = writer_features(w, i);
+            if f.keypoints() != mine.keypoints() || f.descriptors() != mine.descriptors() {
+                return Err(format!(
+                    "image {name} (id {id}) holds another image's features"
+                ));
+            }
+            if i > 0 {
+                let prev = id_of[&format!("w{w}-{}", i - 1)];
+                want.push(writer_link(w, i, prev, id));
+            }
+        }
+    }
+    want.sort_by_key(|x| (x.a, x.b));
+    let got = store.edges().map_err(e("edges"))?;
+    if got != want {
+        let wrong = got.iter().find(|x| !want.contains(x));
+        return Err(format!(
+            "{} edges stored, {} written; first wrong or missing: {wrong:?}",
+            got.len(),
+            want.len()
+        ));
+    }
+    Ok(())
+}
+
+/// Stores writer `w`'s images `from..to` through `store`, each with its link as [`NEW_NODE`];
+/// returns the ids, or the error with the count stored.
+fn write_images(
+    store: &mut dyn MapStore,
+    w: usize,
+    from: usize,
+    to: usize,
+    mut prev: Option<NodeId>,
+    mut each: impl FnMut(usize, NodeId),
+) -> Result<Vec<NodeId>, String> {
+    let mut ids = Vec::new();
+    for i in from..to {
+        let f = writer_features(w, i);
+        let name = format!("w{w}-{i}");
+        let links: Vec<EdgeRecord> = prev
+            .map(|p| writer_link(w, i, p, NEW_NODE))
+            .into_iter()
+            .collect();
+        let id = store
+            .add_image(&image(&name, &f), &links)
+            .map_err(|err| format!("writer {w}: add_image {name}: {err}"))?;
+        ids.push(id);
+        each(i, id);
+        prev = Some(id);
+    }
+    Ok(ids)
+}
+
+/// Several writers at once: `writers` threads, each with its own shared writer, store `per`
+/// images each with a link to its previous one. Nothing is lost, nothing misattributed (every
+/// image has its own features, every link joins its writer's consecutive images), ids dense.
+pub fn shared_writers_lose_nothing<S: StoreSite>(
+    site: &S,
+    writers: usize,
+    per: usize,
+) -> Result<(), String> {
+    let e = ctx;
+    drop(site.create().map_err(e("create"))?);
+    let results: Vec<Result<Vec<NodeId>, String>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..writers)
+            .map(|w| {
+                scope.spawn(move || {
+                    let mut store = site
+                        .open_shared()
+                        .map_err(|err| format!("writer {w}: open_shared: {err}"))?;
+                    write_images(&mut *store, w, 0, per, None, |_, _| ())
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a writer thread panicked".into()))
+            })
+            .collect()
+    });
+    let mut all = Vec::new();
+    for r in results {
+        all.extend(r?);
+    }
+    all.sort_unstable();
+    if all != (0..(writers * per) as NodeId).collect::<Vec<_>>() {
+        return Err(format!("the writers were given ids {all:?}"));
+    }
+    let reader = site.open_reader().map_err(e("open_reader"))?;
+    check_writers_map(&*reader, &vec![per; writers])
+}
+
+/// Readers during writes: while a writer stores `n` images (each with its link, one call each),
+/// a reader reads again and again and never sees an edge to an image it cannot read, an image
+/// without its features, or fewer images than before; at the end it sees the whole map.
+pub fn readers_see_whole_writes<S: StoreSite>(site: &S, n: usize) -> Result<(), String> {
+    let e = ctx;
+    let mut writer = site.create().map_err(e("create"))?;
+    let reader = site.open_reader().map_err(e("open_reader"))?;
+    let done = std::sync::atomic::AtomicBool::new(false);
+    let (wrote, read) = std::thread::scope(|scope| {
+        let done = &done;
+        let w = scope.spawn(move || {
+            let r = write_images(&mut *writer, 0, 0, n, None, |_, _| ());
+            done.store(true, std::sync::atomic::Ordering::SeqCst);
+            r
+        });
+        let mut seen = 0usize;
+        let mut reads = 0usize;
+        let check = loop {
+            let finished = done.load(std::sync::atomic::Ordering::SeqCst);
+            // Edges first, then images: every edge read must name images that exist by then.
+            let edges = match reader.edges() {
+                Ok(x) => x,
+                Err(err) => break Err(format!("read {reads}: edges: {err}")),
+            };
+            let count = match reader.image_count() {
+                Ok(c) => c,
+                Err(err) => break Err(format!("read {reads}: image_count: {err}")),
+            };
+            if count < seen {
+                break Err(format!("read {reads}: {count} images after {seen}"));
+            }
+            seen = count;
+            if let Some(x) = edges.iter().find(|x| x.b as usize >= count) {
+                break Err(format!("read {reads}: edge {x:?} but {count} images"));
+            }
+            if count > 0
+                && let Err(err) = reader.features(count as NodeId - 1)
+            {
+                break Err(format!("read {reads}: the newest image's features: {err}"));
+            }
+            reads += 1;
+            if finished {
+                break Ok(reads);
+            }
+        };
+        let wrote = w
+            .join()
+            .unwrap_or_else(|_| Err("the writer thread panicked".into()));
+        (wrote, check)
+    });
+    wrote?;
+    let reads = read?;
+    if reads < 2 {
+        return Err(format!("the reader read only {reads} times"));
+    }
+    check_writers_map(&*reader, &[n])
+}
+
+/// Environment variable that turns the suite's helper test into a writer process (its value: the
+/// site's location).
+pub const CHILD_WRITER_ENV: &str = "TOPOMAP_STORE_SUITE_CHILD";
+
+/// The writer process of [`killed_writer_loses_nothing`]: stores writer 0's images (each with its
+/// link) into the map at `location`, printing `stored <i>` after each, until it is killed (or
+/// 100 000 images). Errors: a message.
+pub fn child_writer<S: StoreSite>(location: &str) -> Result<(), String> {
+    use std::io::Write;
+    let site = S::at(location).map_err(ctx("site"))?;
+    let mut store = site.open_shared().map_err(ctx("open_shared"))?;
+    let mut out = std::io::stdout();
+    write_images(&mut *store, 0, 0, 100_000, None, |i, _| {
+        let _ = writeln!(out, "stored {i}");
+        let _ = out.flush();
+    })
+    .map(|_| ())
+}
+
+/// A writer killed mid-write (SIGKILL, another process: the test binary itself, running the
+/// helper test `test` with [`CHILD_WRITER_ENV`] set) after it reported `after` images: the map
+/// holds every image it reported, at most one more, each whole (features, link), and a new
+/// writer goes on from there. Errors: a message.
+pub fn killed_writer_loses_nothing<S: StoreSite>(
+    site: &S,
+    test: &str,
+    after: usize,
+) -> Result<(), String> {
+    use std::io::BufRead;
+    let e = ctx;
+    drop(site.create().map_err(e("create"))?);
+    let exe = std::env::current_exe().map_err(|err| format!("current_exe: {err}"))?;
+    let mut child = std::process::Command::new(exe)
+        .args([
+            test,
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CHILD_WRITER_ENV, site.location())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .map_err(|err| format!("cannot start the writer process: {err}"))?;
+    let stdout = child.stdout.take().ok_or("no stdout of the writer")?;
+    let mut reported = 0usize;
+    for line in std::io::BufReader::new(stdout).lines() {
+        let Ok(line) = line else { break };
+        if line.starts_with("stored ") {
+            reported += 1;
+            if reported == after {
+                break;
+            }
+        }
+    }
+    let _ = child.kill(); // SIGKILL on Unix
+    let _ = child.wait();
+    if reported < after {
+        return Err(format!(
+            "the writer process reported {reported} images before it ended, expected {after}"
+        ));
+    }
+    let reader = site
+        .open_reader()
+        .map_err(e("open_reader after the kill"))?;
+    let n = reader.image_count().map_err(e("image_count"))?;
+    if n < reported || n > reported + 1 {
+        return Err(format!("{n} images after the kill, {reported} reported"));
+    }
+    check_writers_map(&*reader, &[n])?;
+    drop(reader);
+    let mut store = site
+        .open_shared()
+        .map_err(e("open_shared after the kill"))?;
+    let prev = Some(n as NodeId - 1);
+    write_images(&mut *store, 0, n, n + 3, prev, |_, _| ())?;
+    drop(store);
+    let reader = site.open_reader().map_err(e("open_reader"))?;
+    check_writers_map(&*reader, &[n + 3])
+}
+
+/// Damage is detected: features changed behind the store's back read as `CorruptData` (never as
+/// other features); a map marked with a newer schema is refused with `Unsupported` by readers and
+/// writers; another application's data at the location is refused with `CorruptData`. Errors: a
+/// message.
+pub fn damage_is_detected<S: StoreSite>(site: &S) -> Result<(), String> {
+    use topomap_traits::{ErrorKind, HasErrorKind};
+    let e = ctx;
+    let mut store = site.create().map_err(e("create"))?;
+    write_images(&mut *store, 0, 0, 3, None, |_, _| ())?;
+    drop(store);
+    site.damage_features(1).map_err(e("damage_features"))?;
+    let reader = site.open_reader().map_err(e("open_reader"))?;
+    match reader.features(1) {
+        Ok(f)
+            if f.descriptors() == writer_features(0, 1).descriptors()
+                && f.keypoints() == writer_features(0, 1).keypoints() =>
+        {
+            return Err("damage_features left the features as they were".into());
+        }
+        Ok(_) => return Err("damaged features read back without an error".into()),
+        Err(err) if err.kind() != ErrorKind::CorruptData => {
+            return Err(format!(
+                "damaged features: {err} (kind {:?}, expected CorruptData)",
+                err.kind()
+            ));
+        }
+        Err(_) => {}
+    }
+    if reader.features(0).is_err() || reader.features(2).is_err() {
+        return Err("the undamaged images cannot be read".into());
+    }
+    drop(reader);
+    site.make_newer().map_err(e("make_newer"))?;
+    for (what, r) in [
+        ("a reader", site.open_reader().map(|_| ())),
+        ("a writer", site.open_shared().map(|_| ())),
+    ] {
+        match r {
+            Ok(()) => return Err(format!("{what} opened a map of a newer schema")),
+            Err(err) if err.kind() != ErrorKind::Unsupported => {
+                return Err(format!(
+                    "{what} of a newer schema: {err} (expected Unsupported)"
+                ));
+            }
+            Err(_) => {}
+        }
+    }
+    site.make_foreign().map_err(e("make_foreign"))?;
+    for (what, r) in [
+        ("a reader", site.open_reader().map(|_| ())),
+        ("a writer", site.open_shared().map(|_| ())),
+    ] {
+        match r {
+            Ok(()) => return Err(format!("{what} opened another application's data")),
+            Err(err) if err.kind() != ErrorKind::CorruptData => {
+                return Err(format!(
+                    "{what} of foreign data: {err} (expected CorruptData)"
+                ));
+            }
+            Err(_) => {}
+        }
+    }
+    Ok(())
+}
+
 /// Turns the properties into tests for a store; `$make` is an expression giving a new, empty
 /// store (anything that is a `MapStore`, or a `Box<dyn MapStore>`).
+///
+/// With `site = SiteType` (a [`StoreSite`]), also: three shared writers at once
+/// ([`shared_writers_lose_nothing`]), a reader during writes ([`readers_see_whole_writes`]), a
+/// writer process killed with SIGKILL ([`killed_writer_loses_nothing`]; the helper test
+/// `child_writer_process` is `#[ignore]`d and runs only as that process), and damage detection
+/// ([`damage_is_detected`]).
 #[macro_export]
 macro_rules! map_store_conformance {
+    (@tests $make:expr) => {
+        fn check(r: ::core::result::Result<(), ::std::string::String>) {
+            if let ::core::result::Result::Err(e) = r {
+                ::core::panic!("{}", e);
+            }
+        }
+
+        #[test]
+        fn round_trip() {
+            let mut store = $make;
+            check($crate::map_store::round_trip(&mut store));
+        }
+
+        #[test]
+        fn frames_keep_their_decisions() {
+            let mut store = $make;
+            check($crate::map_store::frames_keep_their_decisions(&mut store));
+        }
+
+        #[test]
+        fn failed_calls_change_nothing() {
+            let mut store = $make;
+            check($crate::map_store::failed_calls_change_nothing(&mut store));
+        }
+
+        #[test]
+        fn new_node_names_the_new_image() {
+            let mut store = $make;
+            check($crate::map_store::new_node_names_the_new_image(&mut store));
+        }
+    };
+    (@site $site:ty) => {
+        /// Runs a property on a fresh site and removes it afterwards.
+        fn on_site(
+            property: impl FnOnce(&$site) -> ::core::result::Result<(), ::std::string::String>,
+        ) {
+            let site = match <$site as $crate::map_store::StoreSite>::new_site() {
+                ::core::result::Result::Ok(s) => s,
+                ::core::result::Result::Err(e) => ::core::panic!("new_site: {}", e),
+            };
+            let r = property(&site);
+            $crate::map_store::StoreSite::remove(&site);
+            check(r);
+        }
+
+        #[test]
+        fn shared_writers_lose_nothing() {
+            on_site(|s| $crate::map_store::shared_writers_lose_nothing(s, 3, 25));
+        }
+
+        #[test]
+        fn readers_see_whole_writes() {
+            on_site(|s| $crate::map_store::readers_see_whole_writes(s, 60));
+        }
+
+        #[test]
+        fn killed_writer_loses_nothing() {
+            let path = ::core::module_path!();
+            let test = ::std::format!(
+                "{}::child_writer_process",
+                path.split_once("::").map_or(path, |p| p.1)
+            );
+            on_site(|s| $crate::map_store::killed_writer_loses_nothing(s, &test, 40));
+        }
+
+        #[test]
+        #[ignore = "the writer process of killed_writer_loses_nothing"]
+        fn child_writer_process() {
+            if let ::core::result::Result::Ok(location) =
+                ::std::env::var($crate::map_store::CHILD_WRITER_ENV)
+            {
+                check($crate::map_store::child_writer::<$site>(&location));
+            }
+        }
+
+        #[test]
+        fn damage_is_detected() {
+            on_site(|s| $crate::map_store::damage_is_detected(s));
+        }
+    };
     ($mod_name:ident, $make:expr $(,)?) => {
         #[allow(unused_imports, dead_code)]
         mod $mod_name {
             use super::*;
-
-            fn check(r: ::core::result::Result<(), ::std::string::String>) {
-                if let ::core::result::Result::Err(e) = r {
-                    ::core::panic!("{}", e);
-                }
-            }
-
-            #[test]
-            fn round_trip() {
-                let mut store = $make;
-                check($crate::map_store::round_trip(&mut store));
-            }
-
-            #[test]
-            fn frames_keep_their_decisions() {
-                let mut store = $make;
-                check($crate::map_store::frames_keep_their_decisions(&mut store));
-            }
-
-            #[test]
-            fn failed_calls_change_nothing() {
-                let mut store = $make;
-                check($crate::map_store::failed_calls_change_nothing(&mut store));
-            }
+            $crate::map_store_conformance!(@tests $make);
+        }
+    };
+    ($mod_name:ident, $make:expr, site = $site:ty $(,)?) => {
+        #[allow(unused_imports, dead_code)]
+        mod $mod_name {
+            use super::*;
+            $crate::map_store_conformance!(@tests $make);
+            $crate::map_store_conformance!(@site $site);
         }
     };
 }

@@ -124,10 +124,16 @@ pub struct EdgeRecord {
     pub kind: EdgeKind,
 }
 
+/// In the links given with a new image ([`MapStore::add_image`], [`MapStore::add_frame`] with an
+/// image), the new image's id: the store puts the id it allocates in its place (as `b`, the higher
+/// end). Writers that share a map must name the new image so, since another writer may take the id
+/// they would guess from [`MapStore::image_count`] between the two calls.
+pub const NEW_NODE: NodeId = NodeId::MAX;
+
 /// Storage of a map. Implementations: `topomap_map::SqliteStore` (a file, or in memory).
 ///
 /// Ids: a new image gets id [`MapStore::image_count`] (ids are dense and never reused), so links
-/// given with it may name that id. Errors carry a kind: `NotFound` for an unknown id or name,
+/// given with it may name that id, or [`NEW_NODE`] (which a writer sharing the map must use). Errors carry a kind: `NotFound` for an unknown id or name,
 /// `InvalidParameter` for a duplicate name or a link to a missing node, `CorruptData` for a file
 /// that is not a map or holds undecodable data, `Unsupported` for a newer schema, `Io` for
 /// storage failures. A failed call changes nothing.

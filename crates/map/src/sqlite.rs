@@ -99,7 +99,7 @@ use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Outcome, Relati
 use crate::writer_lock::FileGuard;
 
 use crate::store::{
-    EdgeKind, EdgeRecord, FrameRecord, ImageRecord, MapStore, NewFrame, NewImage, NodeId,
+    EdgeKind, EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId,
     SCHEMA_VERSION,
 };
 
@@ -1077,6 +1077,17 @@ impl RawEdge {
     }
 }
 
+/// The links of a new image with [`NEW_NODE`] (as the higher end) replaced by its id `id`.
+fn with_new_node(links: &[EdgeRecord], id: NodeId) -> Vec<EdgeRecord> {
+    links
+        .iter()
+        .map(|l| EdgeRecord {
+            b: if l.b == NEW_NODE { id } else { l.b },
+            ..l.clone()
+        })
+        .collect()
+}
+
 /// Checks an edge against the nodes `0..n_nodes`; `what` names it in messages.
 fn validate_edge(label: &str, e: &EdgeRecord, n_nodes: u32) -> Result<()> {
     let (a, b) = (e.a, e.b);
@@ -1322,6 +1333,7 @@ impl MapStore for SqliteStore {
             .checked_add(1)
             .ok_or_else(|| Error::invalid(format!("map {label}: too many images")))?;
         validate_image(label, image)?;
+        let links = &with_new_node(links, id);
         for link in links {
             validate_edge(label, link, n_after).map_err(|e| {
                 Error::new(
@@ -1430,6 +1442,13 @@ impl MapStore for SqliteStore {
                 }
                 (frame.node, next)
             }
+        };
+        let resolved;
+        let links = if image.is_some() {
+            resolved = with_new_node(links, next);
+            &resolved[..]
+        } else {
+            links
         };
         for link in links {
             validate_edge(label, link, n_after).map_err(|e| {
