@@ -247,3 +247,83 @@ fn killed_and_resumed_online_build_stores_the_edges_of_an_uninterrupted_one() {
         );
     }
 }
+
+/// `--max-map-size` as a full disk: an online build at 4/5 of the size its map needs stops with an
+/// I/O error in JSON and keeps exactly the frames it reported; a batch build at the same limit
+/// stores nothing and leaves no map file.
+#[test]
+fn a_build_at_its_size_limit_keeps_what_it_reported() {
+    let tmp = TempDir::new("size-limit");
+    let dir = tmp.path().join("frames");
+    std::fs::create_dir_all(&dir).unwrap();
+    let world = office();
+    for (i, spot) in SPOTS.iter().enumerate() {
+        let pose = Pose2::new(spot[0], spot[1], 0.5 * i as f64);
+        render_to(&world, &pose, &dir.join(format!("frame{i:03}.png")));
+    }
+    let full = tmp.path().join("full.sqlite");
+    let out = topomap(&strs(&build_args(&dir, &full, true)));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let size = std::fs::metadata(&full).unwrap().len();
+    let limit = (size * 4 / 5).to_string();
+    let limited = tmp.path().join("limited.sqlite");
+    let mut args = build_args(&dir, &limited, true);
+    args.extend(["--json".into(), "--max-map-size".into(), limit.clone()]);
+    let out = topomap(&strs(&args));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let (last, frames) = lines.split_last().expect("JSON lines");
+    assert_eq!(last["error"]["kind"], "io", "{last}");
+    let message = last["error"]["message"].as_str().unwrap();
+    assert!(message.contains("full"), "{message}");
+    let reported: Vec<&str> = frames
+        .iter()
+        .map(|f| f["frame"]["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        !reported.is_empty() && reported.len() < SPOTS.len(),
+        "{} of {} frames reported before the limit",
+        reported.len(),
+        SPOTS.len()
+    );
+    let store = SqliteStore::open_read_only(&limited).unwrap();
+    let stored: Vec<String> = store
+        .frames()
+        .unwrap()
+        .into_iter()
+        .map(|f| f.name)
+        .collect();
+    assert_eq!(
+        stored, reported,
+        "the map holds exactly the frames reported"
+    );
+    assert!(std::fs::metadata(&limited).unwrap().len() <= size * 4 / 5 + 4096);
+    drop(store);
+    eprintln!(
+        "limit {limit} bytes (the whole map: {size}): {} of {} frames stored, then: {message}",
+        reported.len(),
+        SPOTS.len()
+    );
+    // Batch: nothing stored, no file left behind.
+    let batch = tmp.path().join("batch.sqlite");
+    let mut args = build_args(&dir, &batch, false);
+    args.extend(["--max-map-size".into(), limit]);
+    topomap_fails(&strs(&args), &["full"]);
+    assert!(!batch.exists(), "a failed batch build left its map file");
+    // A bad size is a usage error.
+    let mut args = build_args(&dir, &batch, false);
+    args.extend(["--max-map-size".into(), "12 parsecs".into()]);
+    topomap_usage(&strs(&args), &["unknown size unit `parsecs`"]);
+}

@@ -90,6 +90,54 @@ pub struct BuildArgs {
     /// Seed of every random choice (vocabulary, verification) [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Never grow the map file beyond SIZE: bytes, or with a suffix k/K/KB (10³), KiB (2¹⁰),
+    /// M/MB, MiB, G/GB, GiB. A write that would is refused as on a full disk: a batch build
+    /// stores nothing (and removes the map file it made), an online build stops with an error
+    /// and keeps every frame it reported. For quotas on shared disks.
+    #[arg(long, value_name = "SIZE", value_parser = parse_size)]
+    pub max_map_size: Option<u64>,
+}
+
+/// Parses a size in bytes with an optional decimal (k, M, G, with or without B) or binary (KiB,
+/// MiB, GiB) suffix.
+fn parse_size(arg: &str) -> std::result::Result<u64, String> {
+    let t = arg.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (number, suffix) = t.split_at(split);
+    let scale: f64 = match suffix.trim() {
+        "" | "B" => 1.0,
+        "k" | "K" | "kB" | "KB" => 1e3,
+        "KiB" => 1024.0,
+        "M" | "MB" => 1e6,
+        "MiB" => 1024.0 * 1024.0,
+        "G" | "GB" => 1e9,
+        "GiB" => 1024.0 * 1024.0 * 1024.0,
+        other => {
+            return Err(format!(
+                "unknown size unit `{other}` (use bytes, k, M, G, KiB, MiB or GiB)"
+            ));
+        }
+    };
+    let value: f64 = number
+        .parse()
+        .map_err(|_| format!("`{arg}` is not a size (e.g. 500M, 2GiB, 100000)"))?;
+    let bytes = value * scale;
+    if !(bytes.is_finite() && bytes >= 1.0 && bytes < 1.8e19) {
+        return Err(format!("size `{arg}` is out of range (1 byte to 16 EiB)"));
+    }
+    Ok(bytes as u64)
+}
+
+/// Applies `--max-map-size` to a store this build writes.
+fn limit_size(store: &mut SqliteStore, args: &BuildArgs, map_name: &str) -> Result<()> {
+    if let Some(max) = args.max_map_size {
+        store
+            .set_size_limit(max)
+            .map_err(|e| context(e, &format!("map {map_name}"), map_name))?;
+    }
+    Ok(())
 }
 
 impl BuildArgs {
@@ -224,8 +272,10 @@ fn run_batch(
         ),
         Err(e) => return Err(context(e, &format!("map {map_name}"), &map_name)),
     };
-    let built = build_batch(&mut store, extracted, config, progress)
-        .map_err(|e| context(e, &format!("map {map_name}"), &map_name));
+    let built = limit_size(&mut store, args, &map_name).and_then(|()| {
+        build_batch(&mut store, extracted, config, progress)
+            .map_err(|e| context(e, &format!("map {map_name}"), &map_name))
+    });
     let built = match built {
         Ok(b) => b,
         Err(e) => {
@@ -275,6 +325,7 @@ fn run_online(
     check_map_path(&args.map)?;
     let mut store = SqliteStore::open_or_create(&args.map)
         .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+    limit_size(&mut store, args, &map_name)?;
     // Continuing: only an online map, with its stored config; frames already in it are skipped.
     if let Some(text) = store.meta(CONFIG_KEY)? {
         let stored = BuildConfig::from_json(&text)
@@ -413,4 +464,29 @@ fn push_frame(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_size;
+
+    #[test]
+    fn sizes_parse_with_decimal_and_binary_units() {
+        for (text, bytes) in [
+            ("100000", 100_000),
+            ("64K", 64_000),
+            ("64KB", 64_000),
+            ("64KiB", 65_536),
+            ("1.5M", 1_500_000),
+            ("2MiB", 2 << 20),
+            ("3G", 3_000_000_000),
+            ("1GiB", 1 << 30),
+            (" 7 B", 7),
+        ] {
+            assert_eq!(parse_size(text), Ok(bytes), "{text}");
+        }
+        for bad in ["", "M", "12 parsecs", "-5", "0", "0.1", "1e30G", "1.2.3K"] {
+            assert!(parse_size(bad).is_err(), "{bad:?} parsed");
+        }
+    }
 }
