@@ -124,7 +124,7 @@ fn parse_size(arg: &str) -> std::result::Result<u64, String> {
         .parse()
         .map_err(|_| format!("`{arg}` is not a size (e.g. 500M, 2GiB, 100000)"))?;
     let bytes = value * scale;
-    if !(bytes.is_finite() && bytes >= 1.0 && bytes < 1.8e19) {
+    if !(bytes.is_finite() && (1.0..1.8e19).contains(&bytes)) {
         return Err(format!("size `{arg}` is out of range (1 byte to 16 EiB)"));
     }
     Ok(bytes as u64)
