@@ -233,3 +233,94 @@ pub trait MapStore: Send {
         None
     }
 }
+
+/// The text and byte forms of edge fields that every store writes the same way (the SQLite file
+/// and a server store share them, so a copied map is bit-identical).
+pub mod codec {
+    use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+
+    use super::EdgeKind;
+    use crate::{Outcome, RelativePose};
+
+    /// Size of an encoded relative pose: 12 little-endian `f64`.
+    pub const POSE_BYTES: usize = 96;
+
+    /// The stored name of an outcome (`"verified"`, `"planar"`, `"pure_rotation"`,
+    /// `"too_few_inliers"`, `"degenerate"`).
+    pub fn outcome_text(o: Outcome) -> &'static str {
+        match o {
+            Outcome::Verified => "verified",
+            Outcome::Planar => "planar",
+            Outcome::PureRotation => "pure_rotation",
+            Outcome::TooFewInliers => "too_few_inliers",
+            Outcome::Degenerate => "degenerate",
+        }
+    }
+
+    /// The outcome of a stored name ([`outcome_text`]); `None` for another text.
+    pub fn outcome_from(s: &str) -> Option<Outcome> {
+        Some(match s {
+            "verified" => Outcome::Verified,
+            "planar" => Outcome::Planar,
+            "pure_rotation" => Outcome::PureRotation,
+            "too_few_inliers" => Outcome::TooFewInliers,
+            "degenerate" => Outcome::Degenerate,
+            _ => return None,
+        })
+    }
+
+    /// The stored name of an edge kind (`"pair"`, `"sequence"`).
+    pub fn kind_text(k: EdgeKind) -> &'static str {
+        match k {
+            EdgeKind::Pair => "pair",
+            EdgeKind::Sequence => "sequence",
+        }
+    }
+
+    /// The edge kind of a stored name ([`kind_text`]); `None` for another text.
+    pub fn kind_from(s: &str) -> Option<EdgeKind> {
+        match s {
+            "pair" => Some(EdgeKind::Pair),
+            "sequence" => Some(EdgeKind::Sequence),
+            _ => None,
+        }
+    }
+
+    /// The 96-byte encoding of a pose: `R` row-major, then `t`, little-endian `f64`.
+    pub fn encode_pose(p: &RelativePose) -> Vec<u8> {
+        let r = p.rotation.matrix();
+        let t = p.translation.as_ref();
+        let mut out = Vec::with_capacity(POSE_BYTES);
+        for i in 0..3 {
+            for j in 0..3 {
+                out.extend_from_slice(&r[(i, j)].to_le_bytes());
+            }
+        }
+        for i in 0..3 {
+            out.extend_from_slice(&t[i].to_le_bytes());
+        }
+        out
+    }
+
+    /// Decodes [`encode_pose`] bit-exactly; `None` for a wrong length or a non-finite entry.
+    pub fn decode_pose(bytes: &[u8]) -> Option<RelativePose> {
+        if bytes.len() != POSE_BYTES {
+            return None;
+        }
+        let mut v = [0.0f64; 12];
+        for (k, chunk) in bytes.chunks_exact(8).enumerate() {
+            let arr: [u8; 8] = chunk.try_into().ok()?;
+            let x = f64::from_le_bytes(arr);
+            if !x.is_finite() {
+                return None;
+            }
+            *v.get_mut(k)? = x;
+        }
+        let r = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]);
+        Some(RelativePose {
+            // Stored exactly as written; no re-orthonormalization, so the round trip is bit-exact.
+            rotation: Rotation3::from_matrix_unchecked(r),
+            translation: Unit::new_unchecked(Vector3::new(v[9], v[10], v[11])),
+        })
+    }
+}

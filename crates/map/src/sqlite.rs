@@ -90,16 +90,18 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use rusqlite::config::DbConfig;
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 use topomap_features::serialize;
-use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Outcome, RelativePose, Result};
+use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
 use crate::writer_lock::FileGuard;
 
+use crate::store::codec::{
+    decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text,
+};
 use crate::store::{
-    EdgeKind, EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId,
+    EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId,
     SCHEMA_VERSION,
 };
 
@@ -109,9 +111,6 @@ pub const APPLICATION_ID: i32 = i32::from_be_bytes(*b"TMAP");
 
 /// How long a connection waits for a lock held by another connection before it fails with `Io`.
 pub const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// Size of an encoded relative pose: 12 little-endian `f64`.
-const POSE_BYTES: usize = 96;
 
 /// The oldest schema version a read-only store can query without migrating it (later steps add
 /// indexes, and the `frames` table, read as empty when absent).
@@ -956,80 +955,6 @@ fn sql_err(label: &str, context: &str, e: rusqlite::Error) -> Error {
     })
 }
 
-fn outcome_text(o: Outcome) -> &'static str {
-    match o {
-        Outcome::Verified => "verified",
-        Outcome::Planar => "planar",
-        Outcome::PureRotation => "pure_rotation",
-        Outcome::TooFewInliers => "too_few_inliers",
-        Outcome::Degenerate => "degenerate",
-    }
-}
-
-fn outcome_from(s: &str) -> Option<Outcome> {
-    Some(match s {
-        "verified" => Outcome::Verified,
-        "planar" => Outcome::Planar,
-        "pure_rotation" => Outcome::PureRotation,
-        "too_few_inliers" => Outcome::TooFewInliers,
-        "degenerate" => Outcome::Degenerate,
-        _ => return None,
-    })
-}
-
-fn kind_text(k: EdgeKind) -> &'static str {
-    match k {
-        EdgeKind::Pair => "pair",
-        EdgeKind::Sequence => "sequence",
-    }
-}
-
-fn kind_from(s: &str) -> Option<EdgeKind> {
-    match s {
-        "pair" => Some(EdgeKind::Pair),
-        "sequence" => Some(EdgeKind::Sequence),
-        _ => None,
-    }
-}
-
-/// The 96-byte encoding of a pose: `R` row-major, then `t`, little-endian `f64`.
-fn encode_pose(p: &RelativePose) -> Vec<u8> {
-    let r = p.rotation.matrix();
-    let t = p.translation.as_ref();
-    let mut out = Vec::with_capacity(POSE_BYTES);
-    for i in 0..3 {
-        for j in 0..3 {
-            out.extend_from_slice(&r[(i, j)].to_le_bytes());
-        }
-    }
-    for i in 0..3 {
-        out.extend_from_slice(&t[i].to_le_bytes());
-    }
-    out
-}
-
-/// Decodes [`encode_pose`]; `None` for a wrong length or a non-finite entry.
-fn decode_pose(bytes: &[u8]) -> Option<RelativePose> {
-    if bytes.len() != POSE_BYTES {
-        return None;
-    }
-    let mut v = [0.0f64; 12];
-    for (k, chunk) in bytes.chunks_exact(8).enumerate() {
-        let arr: [u8; 8] = chunk.try_into().ok()?;
-        let x = f64::from_le_bytes(arr);
-        if !x.is_finite() {
-            return None;
-        }
-        *v.get_mut(k)? = x;
-    }
-    let r = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]);
-    Some(RelativePose {
-        // Stored exactly as written; no re-orthonormalization, so the round trip is bit-exact.
-        rotation: Rotation3::from_matrix_unchecked(r),
-        translation: Unit::new_unchecked(Vector3::new(v[9], v[10], v[11])),
-    })
-}
-
 /// An edge row as stored.
 struct RawEdge {
     a: i64,
@@ -1787,6 +1712,10 @@ const _: () = assert!(MIGRATIONS.len() == SCHEMA_VERSION as usize);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::store::EdgeKind;
+    use crate::store::codec::POSE_BYTES;
+    use nalgebra::{Rotation3, Unit, Vector3};
+    use topomap_traits::{Outcome, RelativePose};
 
     fn schema_of(conn: &Connection) -> Vec<(String, String)> {
         let mut stmt = conn
