@@ -239,8 +239,8 @@ pub trait MapStore: Send {
 pub mod codec {
     use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
-    use super::EdgeKind;
-    use crate::{Outcome, RelativePose};
+    use super::{EdgeKind, EdgeRecord, NEW_NODE, NewImage, NodeId};
+    use crate::{Error, Outcome, RelativePose, Result};
 
     /// Size of an encoded relative pose: 12 little-endian `f64`.
     pub const POSE_BYTES: usize = 96;
@@ -321,6 +321,71 @@ pub mod codec {
             // Stored exactly as written; no re-orthonormalization, so the round trip is bit-exact.
             rotation: Rotation3::from_matrix_unchecked(r),
             translation: Unit::new_unchecked(Vector3::new(v[9], v[10], v[11])),
+        })
+    }
+
+    /// The links of a new image with [`NEW_NODE`] (as the higher end) replaced by its id `id`.
+    pub fn with_new_node(links: &[EdgeRecord], id: NodeId) -> Vec<EdgeRecord> {
+        links
+            .iter()
+            .map(|l| EdgeRecord {
+                b: if l.b == NEW_NODE { id } else { l.b },
+                ..l.clone()
+            })
+            .collect()
+    }
+
+    /// Checks an edge against the nodes `0..n_nodes`; `label` names the map in messages.
+    pub fn validate_edge(label: &str, e: &EdgeRecord, n_nodes: u32) -> Result<()> {
+        let (a, b) = (e.a, e.b);
+        if a >= b {
+            return Err(Error::invalid(format!(
+                "map {label}: edge ({a}, {b}): must have a < b (store each pair once, lower id first)"
+            )));
+        }
+        if b >= n_nodes {
+            return Err(Error::invalid(format!(
+                "map {label}: edge ({a}, {b}): node {b} does not exist (the map has {n_nodes} images)"
+            )));
+        }
+        if !e.similarity.is_finite() {
+            return Err(Error::non_finite(format!(
+                "map {label}: edge ({a}, {b}): similarity {} is not finite",
+                e.similarity
+            )));
+        }
+        if e.similarity < 0.0 {
+            return Err(Error::invalid(format!(
+                "map {label}: edge ({a}, {b}): similarity {} is negative",
+                e.similarity
+            )));
+        }
+        if let Some(p) = &e.pose {
+            let finite = p.rotation.matrix().iter().all(|x| x.is_finite())
+                && p.translation.iter().all(|x| x.is_finite());
+            if !finite {
+                return Err(Error::non_finite(format!(
+                    "map {label}: edge ({a}, {b}): the relative pose is not finite"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks an image to add (a non-empty name, a feature count that fits `u32`); returns its
+    /// feature count. `label` names the map in messages.
+    pub fn validate_image(label: &str, image: &NewImage<'_>) -> Result<u32> {
+        if image.name.is_empty() {
+            return Err(Error::invalid(format!(
+                "map {label}: an image needs a non-empty name"
+            )));
+        }
+        u32::try_from(image.features.len()).map_err(|_| {
+            Error::invalid(format!(
+                "map {label}: image `{}`: {} features is more than a map stores",
+                image.name,
+                image.features.len()
+            ))
         })
     }
 }

@@ -98,11 +98,11 @@ use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 use crate::writer_lock::FileGuard;
 
 use crate::store::codec::{
-    decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text,
+    decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text, validate_edge,
+    validate_image, with_new_node,
 };
 use crate::store::{
-    EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId,
-    SCHEMA_VERSION,
+    EdgeRecord, FrameRecord, ImageRecord, MapStore, NewFrame, NewImage, NodeId, SCHEMA_VERSION,
 };
 
 /// The `PRAGMA application_id` of every topomap map file: the bytes `b"TMAP"` as a big-endian
@@ -1000,70 +1000,6 @@ impl RawEdge {
                 .ok_or_else(|| bad(&format!("unknown kind `{}`", self.kind)))?,
         })
     }
-}
-
-/// The links of a new image with [`NEW_NODE`] (as the higher end) replaced by its id `id`.
-fn with_new_node(links: &[EdgeRecord], id: NodeId) -> Vec<EdgeRecord> {
-    links
-        .iter()
-        .map(|l| EdgeRecord {
-            b: if l.b == NEW_NODE { id } else { l.b },
-            ..l.clone()
-        })
-        .collect()
-}
-
-/// Checks an edge against the nodes `0..n_nodes`; `what` names it in messages.
-fn validate_edge(label: &str, e: &EdgeRecord, n_nodes: u32) -> Result<()> {
-    let (a, b) = (e.a, e.b);
-    if a >= b {
-        return Err(Error::invalid(format!(
-            "map {label}: edge ({a}, {b}): must have a < b (store each pair once, lower id first)"
-        )));
-    }
-    if b >= n_nodes {
-        return Err(Error::invalid(format!(
-            "map {label}: edge ({a}, {b}): node {b} does not exist (the map has {n_nodes} images)"
-        )));
-    }
-    if !e.similarity.is_finite() {
-        return Err(Error::non_finite(format!(
-            "map {label}: edge ({a}, {b}): similarity {} is not finite",
-            e.similarity
-        )));
-    }
-    if e.similarity < 0.0 {
-        return Err(Error::invalid(format!(
-            "map {label}: edge ({a}, {b}): similarity {} is negative",
-            e.similarity
-        )));
-    }
-    if let Some(p) = &e.pose {
-        let finite = p.rotation.matrix().iter().all(|x| x.is_finite())
-            && p.translation.iter().all(|x| x.is_finite());
-        if !finite {
-            return Err(Error::non_finite(format!(
-                "map {label}: edge ({a}, {b}): the relative pose is not finite"
-            )));
-        }
-    }
-    Ok(())
-}
-
-/// Checks an image to add; returns its feature count.
-fn validate_image(label: &str, image: &NewImage<'_>) -> Result<u32> {
-    if image.name.is_empty() {
-        return Err(Error::invalid(format!(
-            "map {label}: an image needs a non-empty name"
-        )));
-    }
-    u32::try_from(image.features.len()).map_err(|_| {
-        Error::invalid(format!(
-            "map {label}: image `{}`: {} features is more than a map stores",
-            image.name,
-            image.features.len()
-        ))
-    })
 }
 
 /// The two kinds of named node sets: labelings (places) and kept sets (reductions).
