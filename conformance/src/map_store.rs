@@ -430,6 +430,12 @@ pub fn new_node_names_the_new_image(store: &mut dyn MapStore) -> Result<(), Stri
 /// re-creates it in a child process from [`location`](StoreSite::location) with
 /// [`at`](StoreSite::at).
 pub trait StoreSite: Sync + Sized {
+    /// Whether the backend can run here: `Err(why)` for a server store on a machine without the
+    /// server (the suite's tests then print `why` and pass without testing: install the server
+    /// to run them). Default: always.
+    fn available() -> Result<(), String> {
+        Ok(())
+    }
     /// A fresh location nobody uses (the suite calls `create` on it next).
     fn new_site() -> topomap_traits::Result<Self>;
     /// The site at `location` (as [`location`](StoreSite::location) printed it).
@@ -672,8 +678,9 @@ pub fn child_writer<S: StoreSite>(location: &str) -> Result<(), String> {
 
 /// A writer killed mid-write (SIGKILL, another process: the test binary itself, running the
 /// helper test `test` with [`CHILD_WRITER_ENV`] set) after it reported `after` images: the map
-/// holds every image it reported, at most one more, each whole (features, link), and a new
-/// writer goes on from there. Errors: a message.
+/// holds every image it reported (and those it stored before the kill arrived), each whole
+/// (features, link), and a new writer goes
+/// on from there. Errors: a message.
 pub fn killed_writer_loses_nothing<S: StoreSite>(
     site: &S,
     test: &str,
@@ -718,7 +725,8 @@ pub fn killed_writer_loses_nothing<S: StoreSite>(
         .open_reader()
         .map_err(e("open_reader after the kill"))?;
     let n = reader.image_count().map_err(e("image_count"))?;
-    if n < reported || n > reported + 1 {
+    // The writer goes on between its report and the kill: it may have stored more, never less.
+    if n < reported {
         return Err(format!("{n} images after the kill, {reported} reported"));
     }
     check_writers_map(&*reader, &[n])?;
@@ -808,33 +816,58 @@ pub fn damage_is_detected<S: StoreSite>(site: &S) -> Result<(), String> {
 /// ([`damage_is_detected`]).
 #[macro_export]
 macro_rules! map_store_conformance {
-    (@tests $make:expr) => {
+    (@tests $make:expr, [$($site:ty)?]) => {
         fn check(r: ::core::result::Result<(), ::std::string::String>) {
             if let ::core::result::Result::Err(e) = r {
                 ::core::panic!("{}", e);
             }
         }
 
+        /// Whether the backend runs here (always, without a site); prints why not.
+        fn available() -> bool {
+            $(
+                if let ::core::result::Result::Err(why) =
+                    <$site as $crate::map_store::StoreSite>::available()
+                {
+                    ::std::eprintln!("skipped: {}", why);
+                    return false;
+                }
+            )?
+            true
+        }
+
         #[test]
         fn round_trip() {
+            if !available() {
+                return;
+            }
             let mut store = $make;
             check($crate::map_store::round_trip(&mut store));
         }
 
         #[test]
         fn frames_keep_their_decisions() {
+            if !available() {
+                return;
+            }
             let mut store = $make;
             check($crate::map_store::frames_keep_their_decisions(&mut store));
         }
 
         #[test]
         fn failed_calls_change_nothing() {
+            if !available() {
+                return;
+            }
             let mut store = $make;
             check($crate::map_store::failed_calls_change_nothing(&mut store));
         }
 
         #[test]
         fn new_node_names_the_new_image() {
+            if !available() {
+                return;
+            }
             let mut store = $make;
             check($crate::map_store::new_node_names_the_new_image(&mut store));
         }
@@ -844,6 +877,9 @@ macro_rules! map_store_conformance {
         fn on_site(
             property: impl FnOnce(&$site) -> ::core::result::Result<(), ::std::string::String>,
         ) {
+            if !available() {
+                return;
+            }
             let site = match <$site as $crate::map_store::StoreSite>::new_site() {
                 ::core::result::Result::Ok(s) => s,
                 ::core::result::Result::Err(e) => ::core::panic!("new_site: {}", e),
@@ -892,14 +928,14 @@ macro_rules! map_store_conformance {
         #[allow(unused_imports, dead_code)]
         mod $mod_name {
             use super::*;
-            $crate::map_store_conformance!(@tests $make);
+            $crate::map_store_conformance!(@tests $make, []);
         }
     };
     ($mod_name:ident, $make:expr, site = $site:ty $(,)?) => {
         #[allow(unused_imports, dead_code)]
         mod $mod_name {
             use super::*;
-            $crate::map_store_conformance!(@tests $make);
+            $crate::map_store_conformance!(@tests $make, [$site]);
             $crate::map_store_conformance!(@site $site);
         }
     };

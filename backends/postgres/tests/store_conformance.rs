@@ -1,0 +1,117 @@
+//! The map-store conformance suite on PostgreSQL: a throwaway server for this test binary
+//! (`topomap_postgres::testing::TempServer`), a fresh map (schema) per test. Skipped with a
+//! message when the machine has no PostgreSQL server binaries.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::sync::LazyLock;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use ::postgres::{Client, NoTls};
+use topomap_conformance::map_store::StoreSite;
+use topomap_postgres::testing::{MISSING, TempServer};
+use topomap_postgres::{Location, MapStore, NodeId, PostgresStore, SCHEMA_VERSION};
+use topomap_traits::{Error, ErrorKind, Result};
+
+/// The server of this test binary (started on first use; `None` without server binaries).
+static SERVER: LazyLock<Option<TempServer>> =
+    LazyLock::new(|| TempServer::start("conformance").expect("start the test server"));
+
+/// A fresh map URL on the server.
+fn fresh_url() -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let server = SERVER.as_ref().expect("a server");
+    server.url(&format!("m{}", N.fetch_add(1, Ordering::Relaxed)))
+}
+
+fn new_store() -> PostgresStore {
+    PostgresStore::create(&fresh_url()).unwrap()
+}
+
+/// A map on the test server as the suite's site.
+struct PgSite {
+    url: String,
+}
+
+fn raw(url: &str) -> Result<(Client, String)> {
+    let loc = Location::parse(url)?;
+    let base = url.split('?').next().unwrap_or(url);
+    let client =
+        Client::connect(base, NoTls).map_err(|e| Error::new(ErrorKind::Io, e.to_string()))?;
+    Ok((client, loc.schema()))
+}
+
+fn pg(e: ::postgres::Error) -> Error {
+    Error::new(ErrorKind::Io, e.to_string())
+}
+
+impl StoreSite for PgSite {
+    fn available() -> std::result::Result<(), String> {
+        if SERVER.is_some() {
+            Ok(())
+        } else {
+            Err(MISSING.into())
+        }
+    }
+    fn new_site() -> Result<Self> {
+        Ok(PgSite { url: fresh_url() })
+    }
+    fn at(location: &str) -> Result<Self> {
+        Ok(PgSite {
+            url: location.to_string(),
+        })
+    }
+    fn location(&self) -> String {
+        self.url.clone()
+    }
+    fn create(&self) -> Result<Box<dyn MapStore>> {
+        Ok(Box::new(PostgresStore::create(&self.url)?))
+    }
+    fn open_shared(&self) -> Result<Box<dyn MapStore>> {
+        Ok(Box::new(PostgresStore::open(&self.url)?))
+    }
+    fn open_reader(&self) -> Result<Box<dyn MapStore>> {
+        Ok(Box::new(PostgresStore::open_read_only(&self.url)?))
+    }
+    fn damage_features(&self, id: NodeId) -> Result<()> {
+        let (mut c, schema) = raw(&self.url)?;
+        let row = c
+            .query_one(
+                &format!("SELECT features FROM {schema}.images WHERE id = $1"),
+                &[&i64::from(id)],
+            )
+            .map_err(pg)?;
+        let mut bytes: Vec<u8> = row.get(0);
+        let mid = bytes.len() / 2;
+        bytes[mid] ^= 0x5A;
+        c.execute(
+            &format!("UPDATE {schema}.images SET features = $1 WHERE id = $2"),
+            &[&bytes, &i64::from(id)],
+        )
+        .map_err(pg)?;
+        Ok(())
+    }
+    fn make_newer(&self) -> Result<()> {
+        let (mut c, schema) = raw(&self.url)?;
+        c.execute(
+            &format!("UPDATE {schema}.marker SET schema_version = $1"),
+            &[&(SCHEMA_VERSION as i32 + 1)],
+        )
+        .map_err(pg)?;
+        Ok(())
+    }
+    fn make_foreign(&self) -> Result<()> {
+        let (mut c, schema) = raw(&self.url)?;
+        c.batch_execute(&format!(
+            "DROP SCHEMA {schema} CASCADE; CREATE SCHEMA {schema};
+             CREATE TABLE {schema}.photos (id BIGINT PRIMARY KEY, caption TEXT);"
+        ))
+        .map_err(pg)
+    }
+    fn remove(&self) {
+        if let Ok((mut c, schema)) = raw(&self.url) {
+            let _ = c.batch_execute(&format!("DROP SCHEMA IF EXISTS {schema} CASCADE"));
+        }
+    }
+}
+
+topomap_conformance::map_store_conformance!(postgres_store, new_store(), site = PgSite);
