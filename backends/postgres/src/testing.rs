@@ -26,6 +26,10 @@ use topomap_traits::{Error, ErrorKind, Result};
 pub const MISSING: &str = "PostgreSQL server binaries (initdb, pg_ctl) not found: the PostgreSQL \
      tests are skipped. Install them (Debian/Ubuntu: `apt-get install postgresql`) to run them.";
 
+/// Environment variable that makes a missing server a test failure instead of a skip (CI sets it:
+/// there the server tests must run).
+pub const REQUIRE: &str = "TOPOMAP_REQUIRE_POSTGRES";
+
 /// The folder of `initdb` and `pg_ctl`, if the machine has them.
 pub fn server_bindir() -> Option<PathBuf> {
     if let Some(path) = std::env::var_os("PATH") {

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use ::postgres::{Client, NoTls};
 use topomap_conformance::map_store::StoreSite;
-use topomap_postgres::testing::{MISSING, TempServer};
+use topomap_postgres::testing::{MISSING, REQUIRE, TempServer};
 use topomap_postgres::{Location, MapStore, NodeId, PostgresStore, SCHEMA_VERSION};
 use topomap_traits::{Error, ErrorKind, Result};
 
@@ -48,6 +48,8 @@ impl StoreSite for PgSite {
     fn available() -> std::result::Result<(), String> {
         if SERVER.is_some() {
             Ok(())
+        } else if std::env::var_os(REQUIRE).is_some() {
+            panic!("{REQUIRE} is set (CI) but: {MISSING}");
         } else {
             Err(MISSING.into())
         }
