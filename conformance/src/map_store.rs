@@ -479,11 +479,11 @@ fn writer_link(w: usize, i: usize, prev: NodeId, b: NodeId) -> EdgeRecord {
     }
 }
 
-/// Checks a map written by writers `0..writers`, each of which stored images `w{w}-{i}` for
-/// `i < counts[w]` (features [`writer_features`]) each linked to its predecessor
-/// ([`writer_link`]): every image present once with its features, every link joining the right
-/// images with the right record, nothing else, ids dense.
-fn check_writers_map(store: &dyn MapStore, counts: &[usize]) -> Result<(), String> {
+/// Checks a map written by writers `0..counts.len()`, each of which stored images `w{w}-{i}` for
+/// `i < counts[w]` ([`write_images`]), each linked to its predecessor: every image present once
+/// with its own features, every link joining the right images with the right record, nothing
+/// else, ids dense. Errors: a message naming the first difference.
+pub fn check_writers_map(store: &dyn MapStore, counts: &[usize]) -> Result<(), String> {
     let e = ctx;
     let images = store.images().map_err(e("images"))?;
     let total: usize = counts.iter().sum();
@@ -530,9 +530,11 @@ fn check_writers_map(store: &dyn MapStore, counts: &[usize]) -> Result<(), Strin
     Ok(())
 }
 
-/// Stores writer `w`'s images `from..to` through `store`, each with its link as [`NEW_NODE`];
-/// returns the ids, or the error with the count stored.
-fn write_images(
+/// Stores writer `w`'s images `w{w}-{i}`, `i` in `from..to`, through `store`, each with its
+/// features and a link to the previous one (`prev`: the id of image `from − 1`, if any) naming the
+/// new image [`NEW_NODE`]; calls `each(i, id)` after each. Returns the ids. Errors: a message
+/// naming the image.
+pub fn write_images(
     store: &mut dyn MapStore,
     w: usize,
     from: usize,

@@ -322,6 +322,8 @@ pub struct PostgresStore {
     /// The connection (reads take `&self`; a `postgres::Client` needs `&mut`).
     client: std::cell::RefCell<Client>,
     read_only: bool,
+    /// Transactions and reads run again after a lost connection or a conflict.
+    retries: std::cell::Cell<u64>,
     /// The advisory-lock key of the map (from its schema name).
     lock_key: i64,
 }
@@ -458,6 +460,7 @@ impl PostgresStore {
             location,
             client: std::cell::RefCell::new(client),
             read_only,
+            retries: std::cell::Cell::new(0),
         };
         store.prepare_session()?;
         store.check_marker()?;
@@ -537,6 +540,12 @@ impl PostgresStore {
         &self.location
     }
 
+    /// How many times a call of this store ran its transaction or read again (after a lost
+    /// connection or a serialization conflict).
+    pub fn retries(&self) -> u64 {
+        self.retries.get()
+    }
+
     /// Reconnects after a lost connection.
     fn reconnect(&mut self) -> Result<()> {
         *self.client.get_mut() = self.location.connect()?;
@@ -580,9 +589,10 @@ impl PostgresStore {
                 Err(TxError::Own(e)) => return Err(e),
                 Err(TxError::Pg(e, stage)) => {
                     if !retryable(&e) || attempt >= RETRIES {
-                        return Err(pg_err(&label, &format!("{what}: {stage}"), &e));
+                        return Err(pg_err(&label, &gave_up(what, stage, attempt), &e));
                     }
                     attempt += 1;
+                    self.retries.set(self.retries.get() + 1);
                     std::thread::sleep(backoff(attempt));
                     if e.is_closed() || e.code().is_none() || self.client.get_mut().is_closed() {
                         // Reconnect errors are retried too, until the attempts run out.
@@ -610,6 +620,7 @@ impl PostgresStore {
                 Ok(v) => return Ok(v),
                 Err(e) if retryable(&e) && attempt < RETRIES => {
                     attempt += 1;
+                    self.retries.set(self.retries.get() + 1);
                     std::thread::sleep(backoff(attempt));
                     if (e.is_closed() || e.code().is_none())
                         && let Ok(c) = self.location.connect()
@@ -618,9 +629,23 @@ impl PostgresStore {
                         let _ = self.prepare_session();
                     }
                 }
-                Err(e) => return Err(pg_err(label, what, &e)),
+                Err(e) => return Err(pg_err(label, &gave_up(what, "", attempt), &e)),
             }
         }
+    }
+}
+
+/// What failed, and after how many retries.
+fn gave_up(what: &str, stage: &str, attempts: u32) -> String {
+    let what = if stage.is_empty() {
+        what.to_string()
+    } else {
+        format!("{what}: {stage}")
+    };
+    if attempts == 0 {
+        what
+    } else {
+        format!("{what} (gave up after {attempts} retries)")
     }
 }
 
