@@ -324,6 +324,8 @@ pub struct PostgresStore {
     read_only: bool,
     /// Transactions and reads run again after a lost connection or a conflict.
     retries: std::cell::Cell<u64>,
+    /// Whether this store holds the map's exclusive-writer lock ([`PostgresStore::lock_exclusive`]).
+    exclusive: bool,
     /// The advisory-lock key of the map (from its schema name).
     lock_key: i64,
 }
@@ -461,6 +463,7 @@ impl PostgresStore {
             client: std::cell::RefCell::new(client),
             read_only,
             retries: std::cell::Cell::new(0),
+            exclusive: false,
         };
         store.prepare_session()?;
         store.check_marker()?;
@@ -546,10 +549,63 @@ impl PostgresStore {
         self.retries.get()
     }
 
-    /// Reconnects after a lost connection.
+    /// Reconnects after a lost connection (taking the exclusive-writer lock again if this store
+    /// held it: the server drops a session's locks with its connection).
     fn reconnect(&mut self) -> Result<()> {
         *self.client.get_mut() = self.location.connect()?;
-        self.prepare_session()
+        self.prepare_session()?;
+        if self.exclusive {
+            self.exclusive = false;
+            self.lock_exclusive()?;
+        }
+        Ok(())
+    }
+
+    /// Makes this store the map's **exclusive writer** until it is dropped (a session-level
+    /// advisory lock, which the server releases when the connection ends, also when the process
+    /// is killed): for writers that keep state between calls, such as an online builder or a
+    /// batch build, which another such writer must not interleave with. Shared writers
+    /// ([`open`](Self::open)) and readers are not affected.
+    ///
+    /// Errors: `Busy` naming the holder (its client address, application and backend pid) when
+    /// another store holds the lock; `Io` for server failures.
+    pub fn lock_exclusive(&mut self) -> Result<()> {
+        if self.exclusive {
+            return Ok(());
+        }
+        let label = self.location.label.clone();
+        let key = self.lock_key ^ 1;
+        let client = self.client.get_mut();
+        let got: bool = client
+            .query_one("SELECT pg_try_advisory_lock($1)", &[&key])
+            .map_err(|e| pg_err(&label, "cannot take the writer lock", &e))?
+            .get(0);
+        if !got {
+            let (hi, lo) = ((key >> 32) as i32, key as i32);
+            let holder = client
+                .query_opt(
+                    "SELECT a.pid, coalesce(a.application_name, ''), coalesce(host(a.client_addr), 'local')
+                     FROM pg_locks l JOIN pg_stat_activity a ON a.pid = l.pid
+                     WHERE l.locktype = 'advisory' AND l.granted
+                       AND l.classid::bigint = ($1::bigint & 4294967295)
+                       AND l.objid::bigint = ($2::bigint & 4294967295)
+                     LIMIT 1",
+                    &[&i64::from(hi), &i64::from(lo)],
+                )
+                .ok()
+                .flatten()
+                .map(|r| {
+                    let (pid, app, host): (i32, String, String) = (r.get(0), r.get(1), r.get(2));
+                    format!("server backend {pid}, application `{app}` from {host}")
+                })
+                .unwrap_or_else(|| "another client".into());
+            return Err(Error::new(
+                ErrorKind::Busy,
+                format!("map {label}: in use by another exclusive writer ({holder})"),
+            ));
+        }
+        self.exclusive = true;
+        Ok(())
     }
 
     fn check_writable(&self, what: &str) -> Result<()> {

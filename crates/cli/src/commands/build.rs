@@ -13,10 +13,11 @@ use topomap_map::config::CONFIG_KEY;
 use topomap_map::online::{FrameOutcome, OnlineBuilder};
 use topomap_map::progress::Progress;
 use topomap_map::{BuildConfig, MapStore, Pipeline, SqliteStore};
+use topomap_postgres::PostgresStore;
 use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
 use crate::camera_arg::parse_camera;
-use crate::commands::common::context;
+use crate::commands::common::{context, is_server, map_name};
 use crate::output::{Ctx, check_folder_of, print_json};
 
 /// Frames the online vocabulary is trained on (at most).
@@ -130,14 +131,73 @@ fn parse_size(arg: &str) -> std::result::Result<u64, String> {
     Ok(bytes as u64)
 }
 
-/// Applies `--max-map-size` to a store this build writes.
-fn limit_size(store: &mut SqliteStore, args: &BuildArgs, map_name: &str) -> Result<()> {
-    if let Some(max) = args.max_map_size {
-        store
-            .set_size_limit(max)
-            .map_err(|e| context(e, &format!("map {map_name}"), map_name))?;
+/// The store a build writes: a map file (its exclusive writer) or a map on a PostgreSQL server
+/// (holding the map's exclusive-writer lock).
+enum Writer {
+    File(SqliteStore),
+    Server(PostgresStore),
+}
+
+impl Writer {
+    fn store(&mut self) -> &mut dyn MapStore {
+        match self {
+            Writer::File(s) => s,
+            Writer::Server(s) => s,
+        }
     }
-    Ok(())
+
+    /// Closes the store (a file is checkpointed into one file).
+    fn close(self, map_name: &str) -> Result<()> {
+        match self {
+            Writer::File(s) => s
+                .close()
+                .map_err(|e| context(e, &format!("map {map_name}"), map_name)),
+            Writer::Server(s) => {
+                drop(s);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Applies `--max-map-size` to a map file this build writes (a server map: refused).
+fn limit_size(store: &mut Writer, args: &BuildArgs, map_name: &str) -> Result<()> {
+    let Some(max) = args.max_map_size else {
+        return Ok(());
+    };
+    match store {
+        Writer::File(s) => s
+            .set_size_limit(max)
+            .map(|_| ())
+            .map_err(|e| context(e, &format!("map {map_name}"), map_name)),
+        Writer::Server(_) => Err(Error::invalid(format!(
+            "--max-map-size limits a map file; {map_name} is on a server (use the server's quotas)"
+        ))
+        .with_input(map_name.to_string())),
+    }
+}
+
+/// Opens (or creates) the map at a `postgresql://` URL and takes its exclusive-writer lock;
+/// returns whether this run created it.
+fn open_server(map: &Path, map_name: &str) -> Result<(PostgresStore, bool)> {
+    let url = map.to_str().unwrap_or_default();
+    let ctx = |e| context(e, &format!("map {map_name}"), map_name);
+    let (mut store, created) = match PostgresStore::open(url) {
+        Ok(s) => (s, false),
+        Err(e) if e.kind() == ErrorKind::NotFound && e.message().contains("no map") => {
+            match PostgresStore::create(url) {
+                Ok(s) => (s, true),
+                // Another run created it meanwhile.
+                Err(c) if c.kind() == ErrorKind::InvalidParameter => {
+                    (PostgresStore::open(url).map_err(ctx)?, false)
+                }
+                Err(c) => return Err(ctx(c)),
+            }
+        }
+        Err(e) => return Err(ctx(e)),
+    };
+    store.lock_exclusive().map_err(ctx)?;
+    Ok((store, created))
 }
 
 impl BuildArgs {
@@ -220,12 +280,29 @@ fn run_batch(
     paths: &[PathBuf],
     progress: &Progress,
 ) -> Result<Value> {
-    let map_name = args.map.display().to_string();
+    let map_name = map_name(&args.map);
     let t = Instant::now();
     // Refuse a map that already holds images, is written by another build, or cannot be created,
     // before any work (and before creating a file).
-    check_map_path(&args.map)?;
-    if args.map.exists() {
+    let mut server = None;
+    if is_server(&args.map) {
+        let (store, created) = open_server(&args.map, &map_name)?;
+        let n = store.image_count()?;
+        if n > 0 {
+            return Err(Error::new(
+                ErrorKind::InvalidParameter,
+                format!(
+                    "map {map_name} already holds {n} images; a batch build needs a new map \
+                     (use --online to add images to an online map)"
+                ),
+            )
+            .with_input(map_name.clone()));
+        }
+        server = Some((store, created));
+    } else {
+        check_map_path(&args.map)?;
+    }
+    if server.is_none() && args.map.exists() {
         let store = SqliteStore::open_read_only(&args.map)
             .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
         let n = store.image_count()?;
@@ -263,34 +340,46 @@ fn run_batch(
     }
     // Whether this run made the file (and may remove it on failure): only when its own
     // `create` succeeded, never when another run made it first.
-    let (mut store, created) = match SqliteStore::create(&args.map) {
-        Ok(store) => (store, true),
-        Err(e) if e.kind() == ErrorKind::InvalidParameter && args.map.is_file() => (
-            SqliteStore::open(&args.map)
-                .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?,
-            false,
-        ),
-        Err(e) => return Err(context(e, &format!("map {map_name}"), &map_name)),
+    let (mut store, created) = match server {
+        Some((s, created)) => (Writer::Server(s), created),
+        None => match SqliteStore::create(&args.map) {
+            Ok(store) => (Writer::File(store), true),
+            Err(e) if e.kind() == ErrorKind::InvalidParameter && args.map.is_file() => (
+                Writer::File(
+                    SqliteStore::open(&args.map)
+                        .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?,
+                ),
+                false,
+            ),
+            Err(e) => return Err(context(e, &format!("map {map_name}"), &map_name)),
+        },
     };
     let built = limit_size(&mut store, args, &map_name).and_then(|()| {
-        build_batch(&mut store, extracted, config, progress)
+        build_batch(store.store(), extracted, config, progress)
             .map_err(|e| context(e, &format!("map {map_name}"), &map_name))
     });
     let built = match built {
         Ok(b) => b,
         Err(e) => {
             if created {
-                // The file is this build's and holds no finished map: do not leave it behind
-                // (removed while this build still holds the writer lock).
-                remove_map_files(&args.map);
-                drop(store);
+                // The map is this build's and holds no finished map (the batch is one
+                // transaction): do not leave it behind (removed while this build still holds
+                // the writer lock).
+                match store {
+                    Writer::File(s) => {
+                        remove_map_files(&args.map);
+                        drop(s);
+                    }
+                    Writer::Server(s) => {
+                        drop(s);
+                        let _ = PostgresStore::drop_map(args.map.to_str().unwrap_or_default());
+                    }
+                }
             }
             return Err(e);
         }
     };
-    store
-        .close()
-        .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
+    store.close(&map_name)?;
     let (mut summary, _graph) = built;
     skipped.append(&mut summary.skipped);
     let seconds = t.elapsed().as_secs_f64();
@@ -320,12 +409,19 @@ fn run_online(
     paths: &[PathBuf],
     progress: &Progress,
 ) -> Result<Value> {
-    let map_name = args.map.display().to_string();
+    let map_name = map_name(&args.map);
     let t = Instant::now();
-    check_map_path(&args.map)?;
-    let mut store = SqliteStore::open_or_create(&args.map)
-        .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
-    limit_size(&mut store, args, &map_name)?;
+    let mut writer = if is_server(&args.map) {
+        Writer::Server(open_server(&args.map, &map_name)?.0)
+    } else {
+        check_map_path(&args.map)?;
+        Writer::File(
+            SqliteStore::open_or_create(&args.map)
+                .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?,
+        )
+    };
+    limit_size(&mut writer, args, &map_name)?;
+    let store = writer.store();
     // Continuing: only an online map, with its stored config; frames already in it are skipped.
     if let Some(text) = store.meta(CONFIG_KEY)? {
         let stored = BuildConfig::from_json(&text)
@@ -369,7 +465,7 @@ fn run_online(
     report_skipped(ctx, &first_skipped);
     skipped.append(&mut first_skipped);
     let training: Vec<&FeatureSet> = first.iter().map(|e| &e.features).collect();
-    let mut builder = OnlineBuilder::new(&mut store, config, &training)
+    let mut builder = OnlineBuilder::new(store, config, &training)
         .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
     let mut frames = Vec::new();
     for frame in &first {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::{MapStore, NodeId};
+use topomap_map::NodeId;
 use topomap_traits::{ClusterCount, Error, Result};
 
 use crate::commands::common::{open_write, similarity_graph};
@@ -47,14 +47,14 @@ pub fn run(args: &ClusterArgs, ctx: &Ctx) -> Result<Value> {
         None => ClusterCount::Auto,
     };
     let mut store = open_write(&args.map)?;
-    let (images, graph) = similarity_graph(&store)?;
+    let (images, graph) = similarity_graph(&*store)?;
     if let Some(k) = args.k
         && k > images.len()
     {
         return Err(Error::invalid(format!(
             "-k {k} is more than the {} images of map {}",
             images.len(),
-            args.map.display()
+            crate::commands::common::map_name(&args.map)
         )));
     }
     let clustering = clusterer.cluster(&graph, count, args.seed)?;

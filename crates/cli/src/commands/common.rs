@@ -44,24 +44,59 @@ fn check_exists(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Opens the map at `path` for reading. Errors name the file (missing, not a map, newer schema).
-pub fn open_read(path: &Path) -> Result<SqliteStore> {
-    check_exists(path)?;
-    let name = path.display().to_string();
-    SqliteStore::open_read_only(path).map_err(|e| context(e, &format!("map {name}"), &name))
+/// Whether a `--map` argument is a map on a PostgreSQL server (`postgresql://…`) rather than a
+/// file.
+pub fn is_server(map: &Path) -> bool {
+    map.to_str().is_some_and(topomap_postgres::is_url)
 }
 
-/// The map of `store` (read from `path`) loaded for queries; errors name the file.
-pub fn load_map(store: &SqliteStore, path: &Path) -> Result<topomap_map::Map> {
-    let name = path.display().to_string();
+/// The name of a `--map` argument in messages: the path, or the URL without its password.
+pub fn map_name(map: &Path) -> String {
+    match map.to_str() {
+        Some(url) if topomap_postgres::is_url(url) => topomap_postgres::Location::parse(url)
+            .map(|l| l.label().to_string())
+            .unwrap_or_else(|_| url.to_string()),
+        _ => map.display().to_string(),
+    }
+}
+
+/// `map` as a URL (it is one: [`is_server`]).
+fn url_of(map: &Path) -> &str {
+    map.to_str().unwrap_or_default()
+}
+
+/// Opens the map at `path` (a file or a `postgresql://` URL) for reading. Errors name the map
+/// (missing, not a map, newer schema, server unreachable).
+pub fn open_read(path: &Path) -> Result<Box<dyn MapStore>> {
+    let name = map_name(path);
+    let ctx = |e| context(e, &format!("map {name}"), &name);
+    if is_server(path) {
+        return Ok(Box::new(
+            topomap_postgres::PostgresStore::open_read_only(url_of(path)).map_err(ctx)?,
+        ));
+    }
+    check_exists(path)?;
+    Ok(Box::new(SqliteStore::open_read_only(path).map_err(ctx)?))
+}
+
+/// The map of `store` (read from `path`) loaded for queries; errors name the map.
+pub fn load_map(store: &dyn MapStore, path: &Path) -> Result<topomap_map::Map> {
+    let name = map_name(path);
     topomap_map::Map::load(store).map_err(|e| context(e, &format!("map {name}"), &name))
 }
 
-/// Opens the map at `path` for reading and writing. Errors as [`open_read`].
-pub fn open_write(path: &Path) -> Result<SqliteStore> {
+/// Opens the map at `path` for reading and writing (a file's exclusive writer; on a server, a
+/// writer beside others). Errors as [`open_read`].
+pub fn open_write(path: &Path) -> Result<Box<dyn MapStore>> {
+    let name = map_name(path);
+    let ctx = |e| context(e, &format!("map {name}"), &name);
+    if is_server(path) {
+        return Ok(Box::new(
+            topomap_postgres::PostgresStore::open(url_of(path)).map_err(ctx)?,
+        ));
+    }
     check_exists(path)?;
-    let name = path.display().to_string();
-    SqliteStore::open(path).map_err(|e| context(e, &format!("map {name}"), &name))
+    Ok(Box::new(SqliteStore::open(path).map_err(ctx)?))
 }
 
 /// The images of `store` and its similarity graph (`topomap_map::map::similarity_graph_of`: node

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::{EdgeKind, MapStore};
+use topomap_map::EdgeKind;
 use topomap_traits::Result;
 
 use crate::commands::common::{name_of, open_read};

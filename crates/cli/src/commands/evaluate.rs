@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::MapStore;
 use topomap_map::evaluate::{EvalParams, Truth, evaluate};
 use topomap_map::localize::LocalizeParams;
 use topomap_map::progress::Progress;
@@ -43,7 +42,7 @@ pub fn run(args: &EvaluateArgs, ctx: &Ctx) -> Result<Value> {
     reducer_by_name(&args.reducer)?;
     let truth = args.truth.as_deref().map(Truth::load).transpose()?;
     let store = open_read(&args.map)?;
-    let map = crate::commands::common::load_map(&store, &args.map)?;
+    let map = crate::commands::common::load_map(&*store, &args.map)?;
     let labels = full_labels(store.places(CLUSTERS_KEY)?, map.len());
     let params = EvalParams {
         reducer: args.reducer.clone(),

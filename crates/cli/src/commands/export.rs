@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use clap::Args;
 use petgraph::visit::EdgeRef;
 use serde_json::{Value, json};
-use topomap_map::MapStore;
 use topomap_map::evaluate::Truth;
 use topomap_sim::floorplan::FloorPlan;
 use topomap_traits::{Error, ErrorKind, HasErrorKind, Result};
@@ -70,7 +69,7 @@ pub fn run(args: &ExportArgs, ctx: &Ctx) -> Result<Value> {
         None => Vec::new(),
     };
     let store = open_read(&args.map)?;
-    let (images, graph) = similarity_graph(&store)?;
+    let (images, graph) = similarity_graph(&*store)?;
     let edges: Vec<(usize, usize)> = graph
         .edge_references()
         .map(|e| (e.source().index(), e.target().index()))
@@ -101,10 +100,14 @@ pub fn run(args: &ExportArgs, ctx: &Ctx) -> Result<Value> {
         .map(|k| k.into_iter().map(|i| i as usize).collect());
     let title = format!(
         "{}: {} images, {} edges",
-        args.map.file_name().map_or_else(
-            || args.map.display().to_string(),
-            |n| n.to_string_lossy().into_owned()
-        ),
+        if crate::commands::common::is_server(&args.map) {
+            crate::commands::common::map_name(&args.map)
+        } else {
+            args.map.file_name().map_or_else(
+                || args.map.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            )
+        },
         images.len(),
         edges.len()
     );

@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::MapStore;
 use topomap_map::localize::{LocalizeParams, localize};
 use topomap_traits::{Error, ErrorKind, Result};
 
@@ -42,7 +41,7 @@ pub struct LocalizeArgs {
 /// Runs `topomap localize`.
 pub fn run(args: &LocalizeArgs, ctx: &Ctx) -> Result<Value> {
     let store = open_read(&args.map)?;
-    let map_name = args.map.display().to_string();
+    let map_name = crate::commands::common::map_name(&args.map);
     let among = if args.reduced {
         Some(store.reduction(CDS_KEY)?.ok_or_else(|| {
             Error::new(
@@ -53,7 +52,7 @@ pub fn run(args: &LocalizeArgs, ctx: &Ctx) -> Result<Value> {
     } else {
         None
     };
-    let map = crate::commands::common::load_map(&store, &args.map)?;
+    let map = crate::commands::common::load_map(&*store, &args.map)?;
     let labels = full_labels(store.places(CLUSTERS_KEY)?, map.len());
     let spec = match &args.camera {
         Some(c) => parse_camera(c)?,

@@ -33,7 +33,7 @@ pub struct PlanArgs {
 pub fn run(args: &PlanArgs, ctx: &Ctx) -> Result<Value> {
     let planner = planner_by_name(&args.planner)?;
     let store = open_read(&args.map)?;
-    let (images, graph) = similarity_graph(&store)?;
+    let (images, graph) = similarity_graph(&*store)?;
     let from = node_named(&images, &args.from, &args.map)?;
     let to = node_named(&images, &args.to, &args.map)?;
     let route = planner
@@ -49,7 +49,7 @@ pub fn run(args: &PlanArgs, ctx: &Ctx) -> Result<Value> {
                     "no route from '{}' to '{}' in map {}: they are not connected",
                     args.from,
                     args.to,
-                    args.map.display()
+                    crate::commands::common::map_name(&args.map)
                 ),
             )
         })?;

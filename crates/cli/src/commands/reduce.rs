@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::{MapStore, NodeId};
+use topomap_map::NodeId;
 use topomap_traits::Result;
 
 use crate::commands::common::{name_of, open_write, similarity_graph};
@@ -31,7 +31,7 @@ pub struct ReduceArgs {
 pub fn run(args: &ReduceArgs, ctx: &Ctx) -> Result<Value> {
     let reducer = reducer_by_name(&args.reducer)?;
     let mut store = open_write(&args.map)?;
-    let (images, graph) = similarity_graph(&store)?;
+    let (images, graph) = similarity_graph(&*store)?;
     let kept: Vec<NodeId> = reducer
         .reduce(&graph)?
         .into_iter()

@@ -1,0 +1,180 @@
+//! Maps on a PostgreSQL server through the command line: `--map postgresql://…?map=NAME` builds
+//! (batch and online), and every reading command answers as on the same map built into a file.
+//! A throwaway server (`topomap_postgres::testing::TempServer`); skipped with a message without
+//! the server binaries, a failure in CI (`TOPOMAP_REQUIRE_POSTGRES`).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use common::*;
+use topomap_map::{MapStore, SqliteStore};
+use topomap_postgres::PostgresStore;
+use topomap_postgres::testing::{MISSING, REQUIRE, TempServer};
+use topomap_sim::pose::Pose2;
+
+fn server() -> Option<TempServer> {
+    let s = TempServer::start("cli").expect("start the test server");
+    if s.is_none() {
+        assert!(
+            std::env::var_os(REQUIRE).is_none(),
+            "{REQUIRE} is set (CI) but: {MISSING}"
+        );
+        eprintln!("skipped: {MISSING}");
+    }
+    s
+}
+
+/// Every record a reader sees, from any store.
+fn records(store: &dyn MapStore) -> (Vec<topomap_map::ImageRecord>, Vec<topomap_map::EdgeRecord>) {
+    (store.images().unwrap(), store.edges().unwrap())
+}
+
+/// The JSON of a command, without its `seconds` (timings differ between runs).
+fn answer(args: &[&str]) -> serde_json::Value {
+    let mut v = topomap_json(args);
+    if let Some(o) = v.as_object_mut() {
+        o.remove("seconds");
+        o.remove("map");
+    }
+    v
+}
+
+#[test]
+fn a_map_on_a_server_answers_as_the_same_map_in_a_file() {
+    let Some(server) = server() else {
+        return;
+    };
+    let tmp = TempDir::new("server");
+    let dir = tmp.path().join("images");
+    let poses: Vec<_> = survey_poses().into_iter().step_by(2).collect();
+    render_all(&office(), &poses, &dir);
+    let file = tmp.path().join("map.sqlite");
+    let url = server.url("floor1");
+    for map in [s(&file), url.as_str()] {
+        // topomap_json adds --json --quiet itself.
+        let args = build_args(&dir, std::path::Path::new(map), false);
+        let out = topomap_json(&strs(&args[1..]));
+        assert_eq!(out["images"].as_u64(), Some(poses.len() as u64), "{out}");
+    }
+    let from_file = records(&SqliteStore::open_read_only(&file).unwrap());
+    let from_server = records(&PostgresStore::open_read_only(&url).unwrap());
+    assert_eq!(
+        from_file, from_server,
+        "the same images and edges, bit for bit"
+    );
+    let feats_equal = (0..poses.len() as u32).all(|i| {
+        let a = SqliteStore::open_read_only(&file)
+            .unwrap()
+            .features(i)
+            .unwrap();
+        let b = PostgresStore::open_read_only(&url)
+            .unwrap()
+            .features(i)
+            .unwrap();
+        a.keypoints() == b.keypoints() && a.descriptors() == b.descriptors()
+    });
+    assert!(feats_equal, "features differ");
+
+    let query = tmp.path().join("query.png");
+    render_to(&office(), &Pose2::new(4.1, 1.15, 0.4), &query);
+    let (from, to) = (&poses[0].0, &poses[poses.len() - 1].0);
+    for args in [
+        vec!["edges"],
+        vec!["reduce"],
+        vec!["cluster", "-k", "2"],
+        vec!["plan", "--from", from, "--to", to],
+        vec!["localize", "--image", s(&query)],
+    ] {
+        let with = |map: &str| {
+            let mut a = vec![args[0], "--map", map];
+            a.extend(&args[1..]);
+            answer(&a)
+        };
+        assert_eq!(with(s(&file)), with(&url), "{}", args[0]);
+    }
+    // A batch build into a map that holds images is refused before any work; a second map in
+    // the same database is independent.
+    let again = build_args(&dir, std::path::Path::new(&url), false);
+    topomap_fails(&strs(&again), &["already holds", "map postgresql://"]);
+    assert_eq!(
+        PostgresStore::list_maps(&url).unwrap(),
+        vec!["floor1".to_string()]
+    );
+    // --max-map-size limits files only.
+    let mut limited = build_args(&dir, std::path::Path::new(&server.url("floor2")), false);
+    limited.extend(["--max-map-size".into(), "1M".into()]);
+    topomap_fails(&strs(&limited), &["--max-map-size limits a map file"]);
+    // `backup` copies files; a server map says how it is backed up.
+    topomap_fails(
+        &[
+            "backup",
+            "--map",
+            &url,
+            "--to",
+            s(&tmp.path().join("b.sqlite")),
+        ],
+        &["pg_dump"],
+    );
+}
+
+#[test]
+fn two_online_builds_on_one_server_map_exclude_each_other_and_a_rerun_changes_nothing() {
+    let Some(server) = server() else {
+        return;
+    };
+    let tmp = TempDir::new("server-online");
+    let dir = tmp.path().join("images");
+    let poses: Vec<_> = survey_poses().into_iter().take(8).collect();
+    render_all(&office(), &poses, &dir);
+    let url = server.url("robots");
+    let file = tmp.path().join("online.sqlite");
+    let online = |map: &str| {
+        strs(&build_args(&dir, std::path::Path::new(map), true))
+            .into_iter()
+            .map(String::from)
+            .collect::<Vec<_>>()
+    };
+    for map in [url.as_str(), s(&file)] {
+        let out = topomap(&online(map).iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let server_records = records(&PostgresStore::open_read_only(&url).unwrap());
+    assert_eq!(
+        server_records,
+        records(&SqliteStore::open_read_only(&file).unwrap()),
+        "an online map on the server equals the file's"
+    );
+    // A rerun on the finished map changes nothing.
+    let out = topomap(&online(&url).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        records(&PostgresStore::open_read_only(&url).unwrap()),
+        server_records
+    );
+    // While one builder holds the map, another is refused with Busy naming the holder.
+    let mut holder = PostgresStore::open(&url).unwrap();
+    holder.lock_exclusive().unwrap();
+    let mut args = online(&url);
+    args.push("--json".into());
+    let out = topomap(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(v["error"]["kind"], "busy", "{v}");
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("in use by another exclusive writer"),
+        "{v}"
+    );
+    drop(holder);
+}
