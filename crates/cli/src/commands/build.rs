@@ -35,8 +35,10 @@ pub struct BuildArgs {
     /// `{"model": "pinhole", "fx": …}` with the same fields.
     #[arg(long)]
     pub camera: String,
-    /// The map file (SQLite). A batch build needs a new (or empty) map; `--online` creates one or
-    /// continues an online map.
+    /// The map: a file (SQLite), or a map on a PostgreSQL server
+    /// (`postgresql://user@host/db?map=NAME`, created when missing). A batch build needs a new (or
+    /// empty) map; `--online` creates one or continues an online map. A build is the map's only
+    /// builder while it runs (another is refused as busy).
     #[arg(long)]
     pub map: PathBuf,
     /// Geometric verifier; `auto` picks five-point for a pinhole camera and planar for panoramas

@@ -20,7 +20,7 @@ pub const CLUSTERS_KEY: &str = "clusters";
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("count").required(true).args(["k", "auto"])))]
 pub struct ClusterArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
     /// Number of clusters.

@@ -14,7 +14,7 @@ use crate::output::Ctx;
 /// Options of `topomap edges`.
 #[derive(Debug, Args)]
 pub struct EdgesArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
 }

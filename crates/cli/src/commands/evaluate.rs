@@ -19,7 +19,7 @@ use crate::registry::reducer_by_name;
 /// Options of `topomap evaluate`.
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
     /// Ground truth: `{"images": {"name": {"x": …, "y": …, "theta": …, "room": …}}}` (metres,

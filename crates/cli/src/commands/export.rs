@@ -20,7 +20,7 @@ use crate::plot::{Picture, spring_layout, write_svg};
 /// Options of `topomap export`.
 #[derive(Debug, Args)]
 pub struct ExportArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
     /// Output SVG file.

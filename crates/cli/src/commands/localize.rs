@@ -18,7 +18,7 @@ use crate::output::Ctx;
 /// Options of `topomap localize`.
 #[derive(Debug, Args)]
 pub struct LocalizeArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
     /// The image to localize.

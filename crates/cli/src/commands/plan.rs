@@ -14,7 +14,7 @@ use crate::registry::planner_by_name;
 /// Options of `topomap plan`.
 #[derive(Debug, Args)]
 pub struct PlanArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
     /// Name of the start image.

@@ -18,7 +18,7 @@ pub const CDS_KEY: &str = "cds";
 /// Options of `topomap reduce`.
 #[derive(Debug, Args)]
 pub struct ReduceArgs {
-    /// The map file.
+    /// The map: a file, or a map on a PostgreSQL server (`postgresql://user@host/db?map=NAME`).
     #[arg(long)]
     pub map: PathBuf,
     /// Reducer: greedy, greedy-pruned, gk-pairs, gk-second, greedy-weighted, exact.
