@@ -18,7 +18,9 @@
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use topomap_traits::store::{EdgeKind, EdgeRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId};
+use topomap_traits::store::{
+    EdgeKind, EdgeRecord, MapStore, NEW_NODE, Named, NewFrame, NewImage, NodeId,
+};
 use topomap_traits::{FeatureSet, Keypoint, Outcome, RelativePose, Sift};
 
 /// A feature set of `n` keypoints with seeded positions and descriptors.
@@ -216,6 +218,17 @@ pub fn round_trip(store: &mut dyn MapStore) -> Result<(), String> {
     store.set_meta("k", "v2 ✓").map_err(e("set_meta"))?;
     if store.meta("k").map_err(e("meta"))?.as_deref() != Some("v2 ✓") {
         return Err("meta values are replaced".into());
+    }
+    for (kind, want) in [
+        (Named::Places, vec!["empty", "rooms"]),
+        (Named::Reductions, vec!["cds"]),
+        (Named::Blobs, vec!["index"]),
+        (Named::Meta, vec!["k"]),
+    ] {
+        let got = store.names(kind).map_err(e("names"))?;
+        if got != want {
+            return Err(format!("names({kind:?}) = {got:?}, expected {want:?}"));
+        }
     }
     Ok(())
 }

@@ -124,6 +124,31 @@ pub struct EdgeRecord {
     pub kind: EdgeKind,
 }
 
+/// The named records of a map ([`MapStore::names`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Named {
+    /// Labelings ([`MapStore::places`]).
+    Places,
+    /// Kept sets ([`MapStore::reduction`]).
+    Reductions,
+    /// Blobs ([`MapStore::blob`]).
+    Blobs,
+    /// Meta keys ([`MapStore::meta`]).
+    Meta,
+}
+
+impl Named {
+    /// The table and column holding the names (the same in every SQL store).
+    pub fn table_and_column(self) -> (&'static str, &'static str) {
+        match self {
+            Named::Places => ("place_sets", "name"),
+            Named::Reductions => ("reduction_sets", "name"),
+            Named::Blobs => ("blobs", "name"),
+            Named::Meta => ("meta", "key"),
+        }
+    }
+}
+
 /// In the links given with a new image ([`MapStore::add_image`], [`MapStore::add_frame`] with an
 /// image), the new image's id: the store puts the id it allocates in its place (as `b`, the higher
 /// end). Writers that share a map must name the new image so, since another writer may take the id
@@ -225,6 +250,10 @@ pub trait MapStore: Send {
     fn set_meta(&mut self, key: &str, value: &str) -> Result<()>;
     /// The text value of `key`, if set.
     fn meta(&self, key: &str) -> Result<Option<String>>;
+
+    /// The names of the stored records of one kind, sorted: labelings, kept sets, blobs or meta
+    /// keys (for copying and listing a whole map).
+    fn names(&self, kind: Named) -> Result<Vec<String>>;
 
     /// Who else is writing this map now, described for a message (`process 1234 (topomap build
     /// …)`), where the backend can tell; `None` when nobody is (or the backend cannot say). Lets a

@@ -57,7 +57,7 @@ use topomap_traits::store::codec::{
     validate_image, with_new_node,
 };
 pub use topomap_traits::store::{
-    EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, NewFrame, NewImage, NodeId,
+    EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, Named, NewFrame, NewImage, NodeId,
 };
 use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
@@ -1335,6 +1335,17 @@ impl MapStore for PostgresStore {
                     .map(|r| r.get(0)),
             )
         })
+    }
+
+    fn names(&self, kind: Named) -> Result<Vec<String>> {
+        let (table, column) = kind.table_and_column();
+        let rows = self.read("list names", |c| {
+            c.query(
+                &format!("SELECT {column} FROM {table} ORDER BY {column} COLLATE \"C\""),
+                &[],
+            )
+        })?;
+        Ok(rows.iter().map(|r| r.get(0)).collect())
     }
 }
 

@@ -79,6 +79,8 @@ pub enum Command {
     Export(commands::export::ExportArgs),
     /// Copy a map (also one being built) into one consistent new file.
     Backup(commands::backup::BackupArgs),
+    /// Copy a whole map between a file and a server (either way), record for record.
+    Copy(commands::copy::CopyArgs),
 }
 
 fn run(cli: &Cli) -> Result<Value> {
@@ -111,6 +113,7 @@ fn run(cli: &Cli) -> Result<Value> {
         Command::Evaluate(a) => commands::evaluate::run(a, &ctx),
         Command::Export(a) => commands::export::run(a, &ctx),
         Command::Backup(a) => commands::backup::run(a, &ctx),
+        Command::Copy(a) => commands::copy::run(a, &ctx),
     }
 }
 

@@ -178,3 +178,59 @@ fn two_online_builds_on_one_server_map_exclude_each_other_and_a_rerun_changes_no
     );
     drop(holder);
 }
+
+#[test]
+fn copy_moves_maps_between_a_file_and_a_server_record_for_record() {
+    let Some(server) = server() else {
+        return;
+    };
+    let tmp = TempDir::new("server-copy");
+    let dir = tmp.path().join("images");
+    let poses: Vec<_> = survey_poses().into_iter().take(10).collect();
+    render_all(&office(), &poses, &dir);
+    for online in [false, true] {
+        let kind = if online { "online" } else { "batch" };
+        let file = tmp.path().join(format!("{kind}.sqlite"));
+        let out = topomap(&strs(&build_args(&dir, &file, online)));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        topomap_json(&["reduce", "--map", s(&file)]);
+        topomap_json(&["cluster", "--map", s(&file), "-k", "2"]);
+        let url = server.url(&format!("copied_{kind}"));
+        let back = tmp.path().join(format!("{kind}-back.sqlite"));
+        let up = topomap_json(&["copy", "--from", s(&file), "--to", &url]);
+        let n = SqliteStore::open_read_only(&file)
+            .unwrap()
+            .image_count()
+            .unwrap();
+        assert_eq!(up["images"].as_u64(), Some(n as u64), "{up}");
+        let frames = if online { poses.len() as u64 } else { 0 };
+        assert_eq!(up["frames"].as_u64(), Some(frames), "{up}");
+        topomap_json(&["copy", "--from", &url, "--to", s(&back)]);
+        let original = SqliteStore::open_read_only(&file).unwrap();
+        topomap_map::copy::compare(&original, &PostgresStore::open_read_only(&url).unwrap())
+            .unwrap();
+        topomap_map::copy::compare(&original, &SqliteStore::open_read_only(&back).unwrap())
+            .unwrap();
+        // The copy is a map like the original: an online rerun on it changes nothing.
+        if online {
+            let out = topomap(&strs(&build_args(&dir, std::path::Path::new(&url), true)));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            topomap_map::copy::compare(&original, &PostgresStore::open_read_only(&url).unwrap())
+                .unwrap();
+        }
+        // Never onto a map that holds something, never over a file.
+        topomap_fails(
+            &["copy", "--from", s(&file), "--to", &url],
+            &["a copy goes into a new map"],
+        );
+        topomap_fails(&["copy", "--from", &url, "--to", s(&back)], &["exists"]);
+    }
+}

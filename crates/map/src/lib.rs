@@ -10,6 +10,7 @@
 //!   and any number of readers).
 //! - [`config`]: the [`BuildConfig`] stored in every map and the
 //!   [`Pipeline`] of components it names.
+//! - [`copy`]: a whole map copied between stores (file ⇄ server), and two maps compared.
 //! - [`build`]: batch building from an unordered image collection; [`online`]: the
 //!   image-collections paper's online builder for sequences.
 //! - [`map`]: a map loaded for queries (features, cameras, graph, image index);
@@ -24,6 +25,7 @@
 
 pub mod build;
 pub mod config;
+pub mod copy;
 pub mod evaluate;
 pub mod index;
 pub mod localize;

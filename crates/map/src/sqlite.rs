@@ -102,7 +102,8 @@ use crate::store::codec::{
     validate_image, with_new_node,
 };
 use crate::store::{
-    EdgeRecord, FrameRecord, ImageRecord, MapStore, NewFrame, NewImage, NodeId, SCHEMA_VERSION,
+    EdgeRecord, FrameRecord, ImageRecord, MapStore, Named, NewFrame, NewImage, NodeId,
+    SCHEMA_VERSION,
 };
 
 /// The `PRAGMA application_id` of every topomap map file: the bytes `b"TMAP"` as a big-endian
@@ -1639,6 +1640,18 @@ impl MapStore for SqliteStore {
             .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
             .optional()
             .map_err(|e| sql_err(&self.label, &format!("cannot read `{key}`"), e))
+    }
+
+    fn names(&self, kind: Named) -> Result<Vec<String>> {
+        let (table, column) = kind.table_and_column();
+        let err = |e| sql_err(&self.label, &format!("cannot list the {table}"), e);
+        let mut stmt = self
+            .conn
+            .prepare(&format!("SELECT {column} FROM {table} ORDER BY {column}"))
+            .map_err(err)?;
+        let rows = stmt.query_map([], |r| r.get(0)).map_err(err)?;
+        rows.collect::<std::result::Result<Vec<String>, _>>()
+            .map_err(err)
     }
 }
 

@@ -137,14 +137,14 @@ fn parse_size(arg: &str) -> std::result::Result<u64, String> {
 /// (holding the map's exclusive-writer lock).
 enum Writer {
     File(SqliteStore),
-    Server(PostgresStore),
+    Server(Box<PostgresStore>),
 }
 
 impl Writer {
     fn store(&mut self) -> &mut dyn MapStore {
         match self {
             Writer::File(s) => s,
-            Writer::Server(s) => s,
+            Writer::Server(s) => &mut **s,
         }
     }
 
@@ -343,7 +343,7 @@ fn run_batch(
     // Whether this run made the file (and may remove it on failure): only when its own
     // `create` succeeded, never when another run made it first.
     let (mut store, created) = match server {
-        Some((s, created)) => (Writer::Server(s), created),
+        Some((s, created)) => (Writer::Server(Box::new(s)), created),
         None => match SqliteStore::create(&args.map) {
             Ok(store) => (Writer::File(store), true),
             Err(e) if e.kind() == ErrorKind::InvalidParameter && args.map.is_file() => (
@@ -414,7 +414,7 @@ fn run_online(
     let map_name = map_name(&args.map);
     let t = Instant::now();
     let mut writer = if is_server(&args.map) {
-        Writer::Server(open_server(&args.map, &map_name)?.0)
+        Writer::Server(Box::new(open_server(&args.map, &map_name)?.0))
     } else {
         check_map_path(&args.map)?;
         Writer::File(

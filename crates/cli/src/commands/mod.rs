@@ -5,6 +5,7 @@ pub mod backup;
 pub mod build;
 pub mod cluster;
 pub mod common;
+pub mod copy;
 pub mod edges;
 pub mod evaluate;
 pub mod export;
