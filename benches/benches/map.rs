@@ -6,7 +6,10 @@
 //! transaction into a new file; one image plus its link per transaction (the online builder's
 //! unit); 10 000 edges in one `put_edges`; reading them back. Map: 80 survey panoramas
 //! (vocabulary-tree shortlist of 12, planar verifier, inlier ratio), then `localize` of a new
-//! view and `evaluate::loo_cds` over all 80 images. Run:
+//! view and `evaluate::loo_cds` over all 80 images. The store group runs again as
+//! `store_postgres` on a throwaway PostgreSQL server (Unix socket, fsync on, asynchronous commit:
+//! the guarantee of SQLite's WAL with `synchronous=NORMAL`) when the machine
+//! has the server binaries. Run:
 //! `cargo bench -p topomap-benches --bench map`.
 
 #![allow(clippy::expect_used)] // bench setup: failing loudly is intended
@@ -21,9 +24,12 @@ use topomap_map::build::{build_batch, extract_gray};
 use topomap_map::evaluate::{EvalParams, loo_cds};
 use topomap_map::localize::{LocalizeParams, localize};
 use topomap_map::progress::Progress;
+use topomap_map::store::NEW_NODE;
 use topomap_map::{
     BuildConfig, EdgeKind, EdgeRecord, Map, MapStore, NewImage, Pipeline, SqliteStore,
 };
+use topomap_postgres::PostgresStore;
+use topomap_postgres::testing::{MISSING, TempServer};
 use topomap_sim::floorplan::FloorPlan;
 use topomap_sim::pose::Pose2;
 use topomap_sim::render::{RenderParams, default_panorama};
@@ -82,40 +88,37 @@ fn image<'a>(name: &'a str, features: &'a FeatureSet) -> NewImage<'a> {
     }
 }
 
-fn store_benches(c: &mut Criterion) {
+/// The store benchmarks on the stores `fresh` makes (each call a new, empty map).
+fn store_group(c: &mut Criterion, group: &str, fresh: &mut dyn FnMut() -> Box<dyn MapStore>) {
     let f = features(1000, 7);
     let names: Vec<String> = (0..1000).map(|i| format!("{i:04}.png")).collect();
-    let mut g = c.benchmark_group("store");
+    let mut g = c.benchmark_group(group);
     g.sample_size(10);
     g.throughput(Throughput::Elements(100));
-    let mut k = 0;
     g.bench_function("add_images_100_in_one_transaction", |b| {
         b.iter_batched(
-            || {
-                k += 1;
-                let p = temp("batch", k);
-                (SqliteStore::create(&p).expect("create"), p)
-            },
-            |(mut store, p)| {
+            &mut *fresh,
+            |mut store| {
                 let imgs: Vec<NewImage<'_>> = names[..100].iter().map(|n| image(n, &f)).collect();
                 store.add_images(&imgs).expect("add");
-                drop(store);
-                let _ = std::fs::remove_file(p);
             },
             BatchSize::PerIteration,
         )
     });
     g.throughput(Throughput::Elements(1));
-    let p = temp("single", 0);
-    let mut store = SqliteStore::create(&p).expect("create");
+    let mut store = fresh();
     store.add_images(&[image("seed.png", &f)]).expect("first");
     let mut i = 0usize;
+    let mut prev = 0u32;
     g.bench_function("add_image_with_link_one_transaction", |b| {
         b.iter(|| {
             i += 1;
-            let id = store.image_count().expect("count") as u32;
-            store
-                .add_image(&image(&format!("f{i}.png"), &f), &[edge(id - 1, id)])
+            let link = EdgeRecord {
+                b: NEW_NODE,
+                ..edge(prev, prev + 1)
+            };
+            prev = store
+                .add_image(&image(&format!("f{i}.png"), &f), &[link])
                 .expect("add");
         })
     });
@@ -123,8 +126,7 @@ fn store_benches(c: &mut Criterion) {
     let edges: Vec<EdgeRecord> = (0..250u32)
         .flat_map(|a| (a + 1..a + 41).map(move |b| edge(a, b)))
         .collect();
-    let p2 = temp("edges", 0);
-    let mut store = SqliteStore::create(&p2).expect("create");
+    let mut store = fresh();
     let imgs: Vec<NewImage<'_>> = names[..290].iter().map(|n| image(n, &f)).collect();
     store.add_images(&imgs).expect("images");
     g.throughput(Throughput::Elements(edges.len() as u64));
@@ -139,11 +141,36 @@ fn store_benches(c: &mut Criterion) {
         b.iter(|| black_box(store.features(17).expect("features")).len())
     });
     g.finish();
-    drop(store);
-    for q in [p, p2] {
+}
+
+fn store_benches(c: &mut Criterion) {
+    // SQLite: new files in the temporary folder, removed at the end.
+    let mut files = Vec::new();
+    let mut k = 0;
+    store_group(c, "store", &mut || {
+        k += 1;
+        let p = temp("store", k);
+        files.push(p.clone());
+        Box::new(SqliteStore::create(&p).expect("create"))
+    });
+    for q in files {
         for s in ["", "-wal", "-shm"] {
             let _ = std::fs::remove_file(format!("{}{s}", q.display()));
         }
+    }
+    // PostgreSQL: a throwaway server on a Unix socket with fsync on and asynchronous commit (a
+    // commit survives a crash of the client, not a power loss: SQLite's WAL with
+    // synchronous=NORMAL), new maps (schemas) in one database.
+    match TempServer::start_with("bench", "-c synchronous_commit=off") {
+        Ok(Some(server)) => {
+            let mut k = 0;
+            store_group(c, "store_postgres", &mut || {
+                k += 1;
+                Box::new(PostgresStore::create(&server.url(&format!("m{k}"))).expect("create"))
+            });
+        }
+        Ok(None) => eprintln!("store_postgres skipped: {MISSING}"),
+        Err(e) => eprintln!("store_postgres skipped: {e}"),
     }
 }
 

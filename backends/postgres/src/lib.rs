@@ -107,6 +107,8 @@ const SCHEMA: &str = "
         CHECK (a < b)
     );
     CREATE INDEX edges_b ON edges (b);
+    -- Descriptors do not compress: store them out of line without trying.
+    ALTER TABLE images ALTER COLUMN features SET STORAGE EXTERNAL;
     CREATE TABLE place_sets (name TEXT PRIMARY KEY);
     CREATE TABLE places (
         name  TEXT NOT NULL REFERENCES place_sets(name),
@@ -791,33 +793,41 @@ fn insert_edges(tx: &mut Transaction<'_>, edges: &[EdgeRecord]) -> TxResult<()> 
     if edges.is_empty() {
         return Ok(());
     }
-    let stmt = tx
-        .prepare(
-            "INSERT INTO edges (a, b, similarity, tentative, inliers, outcome, pose, kind)
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8)
-             ON CONFLICT (a, b) DO UPDATE SET similarity = excluded.similarity,
-                 tentative = excluded.tentative, inliers = excluded.inliers,
-                 outcome = excluded.outcome, pose = excluded.pose, kind = excluded.kind",
-        )
-        .what("cannot store edges")?;
-    for e in edges {
-        let pose = e.pose.as_ref().map(encode_pose);
-        let outcome = e.outcome.map(outcome_text);
-        tx.execute(
-            &stmt,
-            &[
-                &i64::from(e.a),
-                &i64::from(e.b),
-                &e.similarity,
-                &i64::from(e.tentative),
-                &i64::from(e.inliers),
-                &outcome,
-                &pose,
-                &kind_text(e.kind),
-            ],
-        )
-        .what("cannot store an edge")?;
+    // One statement per call (arrays unnested server-side), not one round trip per edge.
+    let a: Vec<i64> = edges.iter().map(|e| i64::from(e.a)).collect();
+    let b: Vec<i64> = edges.iter().map(|e| i64::from(e.b)).collect();
+    let s: Vec<f64> = edges.iter().map(|e| e.similarity).collect();
+    let t: Vec<i64> = edges.iter().map(|e| i64::from(e.tentative)).collect();
+    let n: Vec<i64> = edges.iter().map(|e| i64::from(e.inliers)).collect();
+    let o: Vec<Option<&str>> = edges.iter().map(|e| e.outcome.map(outcome_text)).collect();
+    let p: Vec<Option<Vec<u8>>> = edges
+        .iter()
+        .map(|e| e.pose.as_ref().map(encode_pose))
+        .collect();
+    let k: Vec<&str> = edges.iter().map(|e| kind_text(e.kind)).collect();
+    // A pair given twice in one call: the last record wins, as with one upsert after another.
+    let mut last = std::collections::HashMap::new();
+    for (i, e) in edges.iter().enumerate() {
+        last.insert((e.a, e.b), i);
     }
+    let keep: Vec<i64> = {
+        let mut v: Vec<i64> = last.values().map(|&i| i as i64).collect();
+        v.sort_unstable();
+        v
+    };
+    tx.execute(
+        "INSERT INTO edges (a, b, similarity, tentative, inliers, outcome, pose, kind)
+         SELECT a, b, s, t, n, o, p, k
+         FROM unnest($1::bigint[], $2::bigint[], $3::float8[], $4::bigint[], $5::bigint[],
+                     $6::text[], $7::bytea[], $8::text[])
+              WITH ORDINALITY AS x(a, b, s, t, n, o, p, k, i)
+         WHERE i - 1 = ANY($9::bigint[])
+         ON CONFLICT (a, b) DO UPDATE SET similarity = excluded.similarity,
+             tentative = excluded.tentative, inliers = excluded.inliers,
+             outcome = excluded.outcome, pose = excluded.pose, kind = excluded.kind",
+        &[&a, &b, &s, &t, &n, &o, &p, &k, &keep],
+    )
+    .what("cannot store edges")?;
     Ok(())
 }
 

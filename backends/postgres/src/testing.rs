@@ -75,6 +75,7 @@ pub struct TempServer {
     dir: PathBuf,
     bindir: PathBuf,
     as_postgres: bool,
+    options: String,
 }
 
 fn io(what: &str, e: impl std::fmt::Display) -> Error {
@@ -87,6 +88,13 @@ impl TempServer {
     ///
     /// Errors (`Io`): `initdb` or `pg_ctl` failed (the message holds their output).
     pub fn start(tag: &str) -> Result<Option<TempServer>> {
+        Self::start_with(tag, "-F")
+    }
+
+    /// As [`start`](Self::start), with `options` for the server instead of `-F` (fsync off):
+    /// e.g. `-c synchronous_commit=off` for a benchmark with fsync on whose commits survive a
+    /// crash of the client but not a power loss, as SQLite's WAL with `synchronous=NORMAL`.
+    pub fn start_with(tag: &str, options: &str) -> Result<Option<TempServer>> {
         let Some(bindir) = server_bindir() else {
             return Ok(None);
         };
@@ -104,6 +112,7 @@ impl TempServer {
             dir,
             bindir,
             as_postgres,
+            options: options.to_string(),
         };
         if as_postgres {
             let out = Command::new("chown")
@@ -158,13 +167,14 @@ impl TempServer {
     }
 
     /// `pg_ctl start|restart|stop` (waiting; fast shutdown), listening on the directory's Unix
-    /// socket only, without fsync (a test server).
+    /// socket only, with the server options of [`start_with`](Self::start_with).
     fn pg_ctl(&self, action: &str) -> Result<()> {
         let data = self.data();
         let log = self.dir.join("log").display().to_string();
         let options = format!(
-            "-k {} -c listen_addresses='' -F -c max_connections=60",
-            self.dir.display()
+            "-k {} -c listen_addresses='' -c max_connections=60 {}",
+            self.dir.display(),
+            self.options
         );
         let mut args = vec!["-D", &data, "-l", &log, "-w", "-t", "60", "-m", "fast"];
         if action != "stop" {
