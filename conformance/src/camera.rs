@@ -71,6 +71,16 @@ fn unit(v: &Vector3<f64>) -> Vector3<f64> {
     (v / v.amax()).normalize()
 }
 
+/// The distance between two pixels, columns compared modulo the width when the camera wraps.
+fn pixel_distance(camera: &dyn CameraModel, p: &Point2<f64>, q: &Point2<f64>) -> f64 {
+    let mut dx = q.x - p.x;
+    if camera.wraps_horizontally() {
+        let w = f64::from(camera.width());
+        dx = (dx + 0.5 * w).rem_euclid(w) - 0.5 * w;
+    }
+    dx.hypot(q.y - p.y)
+}
+
 /// The angle between two non-zero vectors, accurate also for tiny angles.
 fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let (a, b) = (unit(a), unit(b));
@@ -90,12 +100,7 @@ pub fn round_trip(camera: &dyn CameraModel, u: f64, v: f64) -> Result<(), TestCa
     let q = camera.project(&b);
     prop_assert!(q.is_some(), "project(bearing({p:?}) = {b:?}) is None");
     let Some(q) = q else { return Ok(()) };
-    let mut dx = q.x - p.x;
-    if camera.wraps_horizontally() {
-        let w = f64::from(camera.width());
-        dx = (dx + 0.5 * w).rem_euclid(w) - 0.5 * w;
-    }
-    let err = dx.hypot(q.y - p.y);
+    let err = pixel_distance(camera, &p, &q);
     prop_assert!(
         err <= ROUND_TRIP_TOLERANCE_PX,
         "round trip {p:?} → {b:?} → {q:?}: error {err:e} px > {ROUND_TRIP_TOLERANCE_PX:e}"
@@ -390,12 +395,7 @@ pub fn agrees_with_reference(
             "project({d:?}) is None, the reference sees pixel {p:?}"
         );
         let Some(q) = q else { return Ok(()) };
-        let mut dx = q.x - p.x;
-        if camera.wraps_horizontally() {
-            let w = f64::from(camera.width());
-            dx = (dx + 0.5 * w).rem_euclid(w) - 0.5 * w;
-        }
-        let err = dx.hypot(q.y - p.y);
+        let err = pixel_distance(camera, p, &q);
         prop_assert!(
             err <= reference.tolerance_px,
             "project({d:?}) = {q:?} is {err:e} px from the reference pixel {p:?} (tolerance {:e})",

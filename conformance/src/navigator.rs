@@ -486,6 +486,16 @@ fn goal_pose(world: &NavWorld, goal: usize) -> Result<Pose, TestCaseError> {
         .ok_or_else(|| TestCaseError::fail(format!("goal node {goal} is not in the map")))
 }
 
+/// Run `k` of the bounds (the first when there are fewer): its start and goal.
+fn run_of(bounds: &NavigatorBounds, k: usize) -> Result<(Pose, usize), TestCaseError> {
+    bounds
+        .runs
+        .get(k)
+        .or(bounds.runs.first())
+        .copied()
+        .ok_or_else(|| TestCaseError::fail("no runs to test"))
+}
+
 /// Contract statement `reaches_the_goal`: from each start of `bounds.runs` the navigator reports
 /// [`NavStatus::Arrived`] within `max_steps`, ending within `goal_tolerance` of the goal image's
 /// position on a path of at most `path_factor × straight + 1 m`, with every command within limits.
@@ -512,9 +522,7 @@ pub fn arrived_is_sticky(
     make: &dyn Fn(&NavWorld, usize) -> Box<dyn Navigator>,
     bounds: &NavigatorBounds,
 ) -> Result<(), TestCaseError> {
-    let Some(&(start, goal)) = bounds.runs.first() else {
-        return Err(TestCaseError::fail("no runs to test"));
-    };
+    let (start, goal) = run_of(bounds, 0)?;
     let mut nav = make(world, goal);
     let run = drive(world, &mut *nav, start, 0, bounds.max_steps)?;
     prop_assert!(run.arrived, "{}: did not arrive", nav.name());
@@ -568,9 +576,7 @@ pub fn recovers_after_a_failed_localization(
     bounds: &NavigatorBounds,
     failures: usize,
 ) -> Result<(), TestCaseError> {
-    let Some(&(start, goal)) = bounds.runs.get(1).or(bounds.runs.first()) else {
-        return Err(TestCaseError::fail("no runs to test"));
-    };
+    let (start, goal) = run_of(bounds, 1)?;
     let mut nav = make(world, goal);
     let name = nav.name().to_string();
     let first = drive(world, &mut *nav, start, 0, 1)?;
@@ -617,9 +623,7 @@ pub fn deterministic(
     bounds: &NavigatorBounds,
     steps: usize,
 ) -> Result<(), TestCaseError> {
-    let Some(&(start, goal)) = bounds.runs.get(1).or(bounds.runs.first()) else {
-        return Err(TestCaseError::fail("no runs to test"));
-    };
+    let (start, goal) = run_of(bounds, 1)?;
     let (mut a, mut b) = (make(world, goal), make(world, goal));
     let ra = drive(world, &mut *a, start, 0, steps)?;
     let rb = drive(world, &mut *b, start, 0, steps)?;
@@ -638,9 +642,7 @@ pub fn bad_views(
     make: &dyn Fn(&NavWorld, usize) -> Box<dyn Navigator>,
     bounds: &NavigatorBounds,
 ) -> Result<(), TestCaseError> {
-    let Some(&(start, goal)) = bounds.runs.first() else {
-        return Err(TestCaseError::fail("no runs to test"));
-    };
+    let (start, goal) = run_of(bounds, 0)?;
     let mut nav = make(world, goal);
     let s = nav.step(&empty_view(), None);
     prop_assert!(
