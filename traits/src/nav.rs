@@ -103,3 +103,18 @@ pub trait Navigator: Send {
     /// Forgets the robot's location and filters, keeping the map and the goal.
     fn reset(&mut self);
 }
+
+/// A boxed navigator is a navigator (so factories may return `Box<dyn Navigator>`).
+impl<N: Navigator + ?Sized> Navigator for Box<N> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+
+    fn step(&mut self, view: &FeatureSet<Sift>, odometry: Option<&Motion>) -> Result<NavStep> {
+        (**self).step(view, odometry)
+    }
+
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+}
