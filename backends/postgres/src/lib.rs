@@ -50,7 +50,7 @@ use std::fmt;
 use std::time::Duration;
 
 use postgres::error::SqlState;
-use postgres::{Client, Config, NoTls, Transaction};
+use postgres::{Client, Config, GenericClient, NoTls, Transaction};
 use topomap_features::serialize;
 use topomap_traits::store::codec::{
     decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text, validate_edge,
@@ -245,6 +245,17 @@ fn check_map_name(name: &str) -> Result<()> {
     }
 }
 
+/// Whether the schema `schema` exists in the database of `client`.
+fn schema_exists(client: &mut impl GenericClient, schema: &str, label: &str) -> Result<bool> {
+    Ok(client
+        .query_opt(
+            "SELECT 1 FROM information_schema.schemata WHERE schema_name = $1",
+            &[&schema],
+        )
+        .map_err(|e| pg_err(label, "cannot list the maps", &e))?
+        .is_some())
+}
+
 /// What a failure of the server or the connection means for a call.
 fn kind_of(e: &postgres::Error) -> ErrorKind {
     match e.code() {
@@ -373,14 +384,7 @@ impl PostgresStore {
             .map_err(|e| pg_err(&label, "cannot begin", &e))?;
         tx.execute("SELECT pg_advisory_xact_lock($1)", &[&lock_key(&schema)])
             .map_err(|e| pg_err(&label, "cannot lock the map", &e))?;
-        let exists = tx
-            .query_opt(
-                "SELECT 1 FROM information_schema.schemata WHERE schema_name = $1",
-                &[&schema],
-            )
-            .map_err(|e| pg_err(&label, "cannot list the maps", &e))?
-            .is_some();
-        if exists {
+        if schema_exists(&mut tx, &schema, &label)? {
             return Err(Error::invalid(format!(
                 "map {label} exists already (schema {schema}); open it, or choose another map= name"
             )));
@@ -417,18 +421,14 @@ impl PostgresStore {
         Self::with_client(location, client, true)
     }
 
-    /// Opens the map at `url`, creating it when it does not exist. Errors: as
-    /// [`open`](Self::open) and [`create`](Self::create).
-    pub fn open_or_create(url: &str) -> Result<PostgresStore> {
-        match Self::open(url) {
-            Err(e) if e.kind() == ErrorKind::NotFound && e.message().contains("no map") => {
-                match Self::create(url) {
-                    // Another process created it meanwhile.
-                    Err(c) if c.kind() == ErrorKind::InvalidParameter => Self::open(url),
-                    r => r,
-                }
-            }
-            r => r,
+    /// Opens the map at `url`, creating it when it does not exist; returns the store and whether
+    /// this call created the map. Errors: as [`open`](Self::open) and [`create`](Self::create).
+    pub fn open_or_create(url: &str) -> Result<(PostgresStore, bool)> {
+        match Self::create(url) {
+            Ok(s) => Ok((s, true)),
+            // The map exists (or the URL is bad, which `open` reports the same way).
+            Err(e) if e.kind() == ErrorKind::InvalidParameter => Ok((Self::open(url)?, false)),
+            Err(e) => Err(e),
         }
     }
 
@@ -491,14 +491,7 @@ impl PostgresStore {
         let label = self.location.label.clone();
         let schema = self.location.schema();
         let mut client = self.client.borrow_mut();
-        let has_schema = client
-            .query_opt(
-                "SELECT 1 FROM information_schema.schemata WHERE schema_name = $1",
-                &[&schema],
-            )
-            .map_err(|e| pg_err(&label, "cannot list the maps", &e))?
-            .is_some();
-        if !has_schema {
+        if !schema_exists(&mut *client, &schema, &label)? {
             return Err(Error::new(
                 ErrorKind::NotFound,
                 format!(

@@ -17,7 +17,7 @@ use topomap_postgres::PostgresStore;
 use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
 use crate::camera_arg::parse_camera;
-use crate::commands::common::{context, is_server, map_name};
+use crate::commands::common::{context, is_server, map_name, open_server};
 use crate::output::{Ctx, check_folder_of, print_json};
 
 /// Frames the online vocabulary is trained on (at most).
@@ -177,29 +177,6 @@ fn limit_size(store: &mut Writer, args: &BuildArgs, map_name: &str) -> Result<()
         ))
         .with_input(map_name.to_string())),
     }
-}
-
-/// Opens (or creates) the map at a `postgresql://` URL and takes its exclusive-writer lock;
-/// returns whether this run created it.
-fn open_server(map: &Path, map_name: &str) -> Result<(PostgresStore, bool)> {
-    let url = map.to_str().unwrap_or_default();
-    let ctx = |e| context(e, &format!("map {map_name}"), map_name);
-    let (mut store, created) = match PostgresStore::open(url) {
-        Ok(s) => (s, false),
-        Err(e) if e.kind() == ErrorKind::NotFound && e.message().contains("no map") => {
-            match PostgresStore::create(url) {
-                Ok(s) => (s, true),
-                // Another run created it meanwhile.
-                Err(c) if c.kind() == ErrorKind::InvalidParameter => {
-                    (PostgresStore::open(url).map_err(ctx)?, false)
-                }
-                Err(c) => return Err(ctx(c)),
-            }
-        }
-        Err(e) => return Err(ctx(e)),
-    };
-    store.lock_exclusive().map_err(ctx)?;
-    Ok((store, created))
 }
 
 impl BuildArgs {

@@ -99,6 +99,16 @@ pub fn open_write(path: &Path) -> Result<Box<dyn MapStore>> {
     Ok(Box::new(SqliteStore::open(path).map_err(ctx)?))
 }
 
+/// Opens (or creates) the map at a `postgresql://` URL as its exclusive builder (the map's
+/// exclusive-writer lock); returns whether this run created it. Errors name the map.
+pub fn open_server(map: &Path, map_name: &str) -> Result<(topomap_postgres::PostgresStore, bool)> {
+    let ctx = |e| context(e, &format!("map {map_name}"), map_name);
+    let (mut store, created) =
+        topomap_postgres::PostgresStore::open_or_create(url_of(map)).map_err(ctx)?;
+    store.lock_exclusive().map_err(ctx)?;
+    Ok((store, created))
+}
+
 /// The images of `store` and its similarity graph (`topomap_map::map::similarity_graph_of`: node
 /// `i` is image `i`, an edge for every stored edge with `S > 0`, weight `S` — the graph
 /// `Map::similarity_graph` gives, without loading features).

@@ -8,9 +8,9 @@ use serde_json::{Value, json};
 use topomap_map::SqliteStore;
 use topomap_map::copy::copy_map;
 use topomap_postgres::PostgresStore;
-use topomap_traits::{Error, ErrorKind, HasErrorKind, Result};
+use topomap_traits::{Error, Result};
 
-use crate::commands::common::{context, is_server, map_name, open_read};
+use crate::commands::common::{context, is_server, map_name, open_read, open_server};
 use crate::output::{Ctx, check_folder_of};
 
 /// Options of `topomap copy`.
@@ -36,14 +36,7 @@ pub fn run(args: &CopyArgs, ctx: &Ctx) -> Result<Value> {
     let t = std::time::Instant::now();
     let summary = if is_server(&args.to) {
         let url = args.to.to_str().unwrap_or_default();
-        let (mut to, created) = match PostgresStore::create(url) {
-            Ok(s) => (s, true),
-            Err(e) if e.kind() == ErrorKind::InvalidParameter => {
-                (PostgresStore::open(url).map_err(ctx_to)?, false)
-            }
-            Err(e) => return Err(ctx_to(e)),
-        };
-        to.lock_exclusive().map_err(ctx_to)?;
+        let (mut to, created) = open_server(&args.to, &to_name)?;
         let r = copy_map(&*from, &mut to);
         if r.is_err() && created {
             drop(to);
