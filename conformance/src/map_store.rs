@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use topomap_traits::store::{
     EdgeKind, EdgeRecord, MapStore, NEW_NODE, Named, NewFrame, NewImage, NodeId,
 };
-use topomap_traits::{FeatureSet, Keypoint, Outcome, RelativePose, Sift};
+use topomap_traits::{ErrorKind, FeatureSet, HasErrorKind, Keypoint, Outcome, RelativePose, Sift};
 
 /// A feature set of `n` keypoints with seeded positions and descriptors.
 ///
@@ -248,6 +248,8 @@ pub fn frames_keep_their_decisions(store: &mut dyn MapStore) -> Result<(), Strin
         height: 32,
         features,
         parallax,
+        track: "",
+        expected_seq: None,
     };
     let n0 = store
         .add_frame(&frame("f0", 0, None, &[]), Some(&image("f0", &f0)), &[])
@@ -298,6 +300,140 @@ pub fn frames_keep_their_decisions(store: &mut dyn MapStore) -> Result<(), Strin
     let kept = store.frame_features(3).map_err(e("frame_features"))?;
     if kept.map(|k| k.descriptors().to_vec()) != Some(f1.descriptors().to_vec()) {
         return Err("the latest matched frame's features are not kept".into());
+    }
+    Ok(())
+}
+
+/// Frames of several writers: each track's latest matched frame keeps its features; a frame
+/// decided on an older map (`expected_seq` behind) is refused with `Conflict` and changes
+/// nothing, one at the right number is stored; `frames_from`, `images_from` and `edges_of` agree
+/// with the whole reads; `set_meta_if_absent` and `put_blob_if_absent` keep the first value.
+/// Errors: a message.
+pub fn frames_of_many_writers(store: &mut dyn MapStore) -> Result<(), String> {
+    let e = ctx;
+    let (fa, fb) = (features(20, 21), features(22, 23));
+    let frame = |name, node, features, track, expected_seq| NewFrame {
+        name,
+        node,
+        camera: "equirect",
+        width: 64,
+        height: 32,
+        features,
+        parallax: &[],
+        track,
+        expected_seq,
+    };
+    store
+        .add_frame(
+            &frame("a0", 0, None, "a", Some(0)),
+            Some(&image("a0", &fa)),
+            &[],
+        )
+        .map_err(e("add_frame a0"))?;
+    store
+        .add_frame(&frame("a1", 0, Some(&fa), "a", Some(1)), None, &[])
+        .map_err(e("add_frame a1"))?;
+    store
+        .add_frame(&frame("b0", 0, Some(&fb), "b", Some(2)), None, &[])
+        .map_err(e("add_frame b0"))?;
+    // Each track's latest matched frame keeps its features.
+    let kept = |store: &dyn MapStore, seq| -> Result<Option<Vec<Sift>>, String> {
+        Ok(store
+            .frame_features(seq)
+            .map_err(e("frame_features"))?
+            .map(|f| f.descriptors().to_vec()))
+    };
+    if kept(store, 1)? != Some(fa.descriptors().to_vec()) {
+        return Err("track a's latest frame lost its features to track b's frame".into());
+    }
+    if kept(store, 2)? != Some(fb.descriptors().to_vec()) {
+        return Err("track b's latest frame does not keep its features".into());
+    }
+    // Decided before b0 was recorded: refused, nothing changed.
+    let before = (
+        store.frames().map_err(e("frames"))?,
+        store.image_count().map_err(e("image_count"))?,
+    );
+    let link = EdgeRecord {
+        a: 0,
+        b: NEW_NODE,
+        ..edges_among(2, 5)[0].clone()
+    };
+    match store.add_frame(
+        &frame("a2", 0, None, "a", Some(2)),
+        Some(&image("a2", &fa)),
+        std::slice::from_ref(&link),
+    ) {
+        Err(err) if err.kind() == ErrorKind::Conflict => {}
+        Err(err) => return Err(format!("a stale frame failed with {err}, not Conflict")),
+        Ok(_) => return Err("a frame decided on an older map was stored".into()),
+    }
+    let after = (
+        store.frames().map_err(e("frames"))?,
+        store.image_count().map_err(e("image_count"))?,
+    );
+    if before != after || !store.edges().map_err(e("edges"))?.is_empty() {
+        return Err("the refused frame changed the map".into());
+    }
+    let id = store
+        .add_frame(
+            &frame("a2", 0, None, "a", Some(3)),
+            Some(&image("a2", &fa)),
+            std::slice::from_ref(&link),
+        )
+        .map_err(e("add_frame a2 at the right number"))?;
+    if id != 1 {
+        return Err(format!("frame a2 became node {id}, expected 1"));
+    }
+    // Track a moved on: its older frame's features are dropped, track b's stay.
+    if kept(store, 1)?.is_some() || kept(store, 2)?.is_none() {
+        return Err("a new frame of track a did not drop only track a's kept features".into());
+    }
+    let frames = store.frames().map_err(e("frames"))?;
+    let tracks: Vec<&str> = frames.iter().map(|f| f.track.as_str()).collect();
+    if tracks != ["a", "a", "b", "a"] {
+        return Err(format!("tracks came back as {tracks:?}"));
+    }
+    if store.frames_from(2).map_err(e("frames_from"))? != frames[2..] {
+        return Err("frames_from(2) is not the frames from 2 on".into());
+    }
+    if !store.frames_from(9).map_err(e("frames_from"))?.is_empty() {
+        return Err("frames_from past the end is not empty".into());
+    }
+    if store.images_from(1).map_err(e("images_from"))? != store.images().map_err(e("images"))?[1..]
+    {
+        return Err("images_from(1) is not the images from 1 on".into());
+    }
+    let stored = store.edges().map_err(e("edges"))?;
+    if store.edges_of(&[(0, 1), (0, 5)]).map_err(e("edges_of"))? != stored
+        || !store.edges_of(&[(0, 5)]).map_err(e("edges_of"))?.is_empty()
+    {
+        return Err("edges_of does not give the stored edges of the pairs asked".into());
+    }
+    // The first value stays.
+    if store
+        .set_meta_if_absent("k", "first")
+        .map_err(e("set_meta_if_absent"))?
+        != "first"
+        || store
+            .set_meta_if_absent("k", "second")
+            .map_err(e("set_meta_if_absent"))?
+            != "first"
+        || store.meta("k").map_err(e("meta"))?.as_deref() != Some("first")
+    {
+        return Err("set_meta_if_absent does not keep the first value".into());
+    }
+    if store
+        .put_blob_if_absent("b", b"one")
+        .map_err(e("put_blob_if_absent"))?
+        != b"one"
+        || store
+            .put_blob_if_absent("b", b"two")
+            .map_err(e("put_blob_if_absent"))?
+            != b"one"
+        || store.blob("b").map_err(e("blob"))?.as_deref() != Some(&b"one"[..])
+    {
+        return Err("put_blob_if_absent does not keep the first blob".into());
     }
     Ok(())
 }
@@ -362,6 +498,8 @@ pub fn failed_calls_change_nothing(store: &mut dyn MapStore) -> Result<(), Strin
                         height: 32,
                         features: None,
                         parallax: &[],
+                        track: "",
+                        expected_seq: None,
                     },
                     None,
                     &[],
@@ -410,6 +548,8 @@ pub fn new_node_names_the_new_image(store: &mut dyn MapStore) -> Result<(), Stri
         height: 32,
         features: None,
         parallax: &[],
+        track: "",
+        expected_seq: None,
     };
     let fid = store
         .add_frame(&frame("d"), Some(&image("d", &f)), &[link(2)])
@@ -867,6 +1007,15 @@ macro_rules! map_store_conformance {
             }
             let mut store = $make;
             check($crate::map_store::frames_keep_their_decisions(&mut store));
+        }
+
+        #[test]
+        fn frames_of_many_writers() {
+            if !available() {
+                return;
+            }
+            let mut store = $make;
+            check($crate::map_store::frames_of_many_writers(&mut store));
         }
 
         #[test]

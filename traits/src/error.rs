@@ -30,6 +30,9 @@ pub enum ErrorKind {
     /// The resource is in use by someone else (a map another writer holds); trying again later
     /// may succeed.
     Busy,
+    /// The data changed since the caller read it (another writer committed first): read again
+    /// and retry.
+    Conflict,
 }
 
 impl ErrorKind {
@@ -46,6 +49,7 @@ impl ErrorKind {
             ErrorKind::Unsupported => "unsupported",
             ErrorKind::NotFound => "not_found",
             ErrorKind::Busy => "busy",
+            ErrorKind::Conflict => "conflict",
         }
     }
 }
@@ -62,6 +66,7 @@ impl fmt::Display for ErrorKind {
             ErrorKind::Unsupported => "unsupported",
             ErrorKind::NotFound => "not found",
             ErrorKind::Busy => "busy",
+            ErrorKind::Conflict => "conflict",
         };
         f.write_str(s)
     }

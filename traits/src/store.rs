@@ -66,10 +66,18 @@ pub struct NewFrame<'a> {
     /// Frame height, pixels.
     pub height: u32,
     /// The features of a frame that matched, kept as the next frame's reference (only the latest
-    /// frame's are kept); `None` for an added frame (its image holds them).
+    /// frame of each track keeps them); `None` for an added frame (its image holds them).
     pub features: Option<&'a FeatureSet>,
     /// The links the frame stored, with the parallax the loop constraints weigh them by.
     pub parallax: &'a [(NodeId, NodeId, f64)],
+    /// The sequence the frame belongs to: one robot's (or one camera's) stream of frames. A map
+    /// many robots build at once holds one track per robot; a single robot's map uses `""`.
+    pub track: &'a str,
+    /// The sequence number the frame must get: the writer decided on the map as it was after
+    /// frames `0 .. expected_seq`. When another writer recorded a frame since, the call fails
+    /// with [`Conflict`](crate::ErrorKind::Conflict) and changes nothing (the writer reads the
+    /// new frames and decides again). `None`: whatever number comes next.
+    pub expected_seq: Option<u64>,
 }
 
 /// A recorded frame of an online build ([`MapStore::frames`]).
@@ -91,6 +99,8 @@ pub struct FrameRecord {
     pub height: u32,
     /// The links the frame stored, with their parallax.
     pub parallax: Vec<(NodeId, NodeId, f64)>,
+    /// The frame's track ([`NewFrame::track`]).
+    pub track: String,
 }
 
 /// How an edge came to be.
@@ -158,10 +168,11 @@ pub const NEW_NODE: NodeId = NodeId::MAX;
 /// Storage of a map. Implementations: `topomap_map::SqliteStore` (a file, or in memory).
 ///
 /// Ids: a new image gets id [`MapStore::image_count`] (ids are dense and never reused), so links
-/// given with it may name that id, or [`NEW_NODE`] (which a writer sharing the map must use). Errors carry a kind: `NotFound` for an unknown id or name,
-/// `InvalidParameter` for a duplicate name or a link to a missing node, `CorruptData` for a file
-/// that is not a map or holds undecodable data, `Unsupported` for a newer schema, `Io` for
-/// storage failures. A failed call changes nothing.
+/// given with it may name that id, or [`NEW_NODE`] (which a writer sharing the map must use).
+/// Errors carry a kind: `NotFound` for an unknown id or name, `InvalidParameter` for a duplicate
+/// name or a link to a missing node, `CorruptData` for a file that is not a map or holds
+/// undecodable data, `Unsupported` for a newer schema, `Conflict` for a frame decided on a map
+/// that changed since, `Io` for storage failures. A failed call changes nothing.
 pub trait MapStore: Send {
     /// Short name of the backend (`"sqlite"`).
     fn backend(&self) -> &str;
@@ -178,10 +189,12 @@ pub trait MapStore: Send {
 
     /// Records an online frame with its decision, in one transaction: the frame as a new node
     /// (`image`, its id the current [`image_count`](MapStore::image_count)) or as a match of
-    /// `frame.node` (`image` `None`), the `links` it stored, and the frame row. Returns the
-    /// frame's node.
+    /// `frame.node` (`image` `None`), the `links` it stored, and the frame row (its sequence
+    /// number the next one). The kept features of the track's previous frame are dropped.
+    /// Returns the frame's node.
     ///
-    /// Errors: `InvalidParameter` for a frame name already recorded, a matched node that does not
+    /// Errors: `Conflict` when `frame.expected_seq` is not the next sequence number;
+    /// `InvalidParameter` for a frame name already recorded, a matched node that does not
     /// exist, an image named otherwise than the frame, a bad link; `Unsupported` on a store
     /// without frames.
     fn add_frame(
@@ -193,7 +206,14 @@ pub trait MapStore: Send {
     /// The recorded frames in sequence order (empty for maps built in batch or before frames
     /// were recorded).
     fn frames(&self) -> Result<Vec<FrameRecord>>;
-    /// The kept features of frame `seq` (a matched latest frame), if any.
+    /// The recorded frames from sequence number `seq` on, in order: what other writers added
+    /// since a writer last looked. The default filters [`frames`](MapStore::frames).
+    fn frames_from(&self, seq: u64) -> Result<Vec<FrameRecord>> {
+        let mut all = self.frames()?;
+        all.retain(|f| f.seq >= seq);
+        Ok(all)
+    }
+    /// The kept features of frame `seq` (a matched frame, the latest of its track), if any.
     fn frame_features(&self, seq: u64) -> Result<Option<FeatureSet>>;
 
     /// A whole batch map into an empty store: the images (ids `0, 1, …` in order), the edges
@@ -232,6 +252,21 @@ pub trait MapStore: Send {
     fn features(&self, id: NodeId) -> Result<FeatureSet>;
     /// All edges, sorted by `(a, b)`.
     fn edges(&self) -> Result<Vec<EdgeRecord>>;
+    /// The images from id `first` on, by id (what other writers added since). The default
+    /// filters [`images`](MapStore::images).
+    fn images_from(&self, first: NodeId) -> Result<Vec<ImageRecord>> {
+        let mut all = self.images()?;
+        all.retain(|im| im.id >= first);
+        Ok(all)
+    }
+    /// The stored edges of the pairs `pairs` (each `(a, b)` with `a < b`), sorted by `(a, b)`;
+    /// pairs without an edge are left out. The default filters [`edges`](MapStore::edges).
+    fn edges_of(&self, pairs: &[(NodeId, NodeId)]) -> Result<Vec<EdgeRecord>> {
+        let wanted: std::collections::HashSet<(NodeId, NodeId)> = pairs.iter().copied().collect();
+        let mut all = self.edges()?;
+        all.retain(|e| wanted.contains(&(e.a, e.b)));
+        Ok(all)
+    }
 
     /// Replaces the labeling called `name` (one label per listed node).
     fn set_places(&mut self, name: &str, labels: &[(NodeId, u32)]) -> Result<()>;
@@ -246,10 +281,34 @@ pub trait MapStore: Send {
     fn put_blob(&mut self, name: &str, bytes: &[u8]) -> Result<()>;
     /// The blob called `name`, if stored.
     fn blob(&self, name: &str) -> Result<Option<Vec<u8>>>;
+    /// Stores the blob `name` unless one is stored already; returns the stored blob (`bytes`, or
+    /// the one another writer stored first). Writers that start a map at the same time agree on
+    /// one index this way. The default reads then writes, which is atomic only for a single
+    /// writer; the stores of this project override it with one transaction.
+    fn put_blob_if_absent(&mut self, name: &str, bytes: &[u8]) -> Result<Vec<u8>> {
+        match self.blob(name)? {
+            Some(stored) => Ok(stored),
+            None => {
+                self.put_blob(name, bytes)?;
+                Ok(bytes.to_vec())
+            }
+        }
+    }
     /// Sets a text value (e.g. `"build_config"`, JSON).
     fn set_meta(&mut self, key: &str, value: &str) -> Result<()>;
     /// The text value of `key`, if set.
     fn meta(&self, key: &str) -> Result<Option<String>>;
+    /// Sets `key` unless it is set already; returns the stored value (`value`, or the one
+    /// another writer set first). Atomicity as [`put_blob_if_absent`](MapStore::put_blob_if_absent).
+    fn set_meta_if_absent(&mut self, key: &str, value: &str) -> Result<String> {
+        match self.meta(key)? {
+            Some(stored) => Ok(stored),
+            None => {
+                self.set_meta(key, value)?;
+                Ok(value.to_string())
+            }
+        }
+    }
 
     /// The names of the stored records of one kind, sorted: labelings, kept sets, blobs or meta
     /// keys (for copying and listing a whole map).

@@ -21,6 +21,13 @@
 //! ([`SCHEMA_VERSION`], as the SQLite file's `user_version`); a map of a newer version is refused
 //! with `Unsupported`.
 //!
+//! ## Migrations
+//! The first server schema is version 3 (the SQLite file's versions 1–3 in one step); every later
+//! version is one step of `MIGRATIONS`, applied to a new map at once and to an older map when a
+//! writer opens it (all steps in one transaction holding the map's lock; a reader reads an older
+//! map as it is). Version 4 adds `frames.track` (the robot a frame came from) and an index on
+//! `frames (track, seq)`.
+//!
 //! ## Many writers
 //! Every mutating call is one transaction that first takes the map's transaction-level advisory
 //! lock (`pg_advisory_xact_lock` on a key derived from the schema name): writers of one map take
@@ -62,7 +69,23 @@ pub use topomap_traits::store::{
 use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 
 /// The map-store schema version this store writes (the SQLite store's `SCHEMA_VERSION`).
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
+
+/// The version [`SCHEMA`] creates; `MIGRATIONS` go on from there.
+const BASE_VERSION: u32 = 3;
+
+/// `MIGRATIONS[i]` upgrades version `BASE_VERSION + i` to the next.
+const MIGRATIONS: &[&str] = &[
+    // 3 → 4: frames of several robots (tracks) in one map.
+    "ALTER TABLE frames ADD COLUMN track TEXT NOT NULL DEFAULT '';
+     CREATE INDEX frames_track ON frames (track, seq);",
+];
+
+// Every version after the base has exactly one step.
+const _: () = assert!(BASE_VERSION + MIGRATIONS.len() as u32 == SCHEMA_VERSION);
+
+/// The first version with `frames.track`.
+const TRACKS_VERSION: u32 = 4;
 
 /// The application name in every map's `marker` table.
 pub const APPLICATION: &str = "topomap";
@@ -339,6 +362,10 @@ pub struct PostgresStore {
     retries: std::cell::Cell<u64>,
     /// Whether this store holds the map's exclusive-writer lock ([`PostgresStore::lock_exclusive`]).
     exclusive: bool,
+    /// The tracks this store holds ([`PostgresStore::lock_track`]).
+    tracks: Vec<String>,
+    /// The schema version of the open map (read at open, set by a migration).
+    version: std::cell::Cell<u32>,
     /// The advisory-lock key of the map (from its schema name).
     lock_key: i64,
 }
@@ -360,6 +387,17 @@ fn lock_key(schema: &str) -> i64 {
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
     i64::from_ne_bytes(h.to_ne_bytes())
+}
+
+/// The advisory-lock key of `track` within a map (xor-ed with the map's key; never 0 or 1, the
+/// map's write lock and exclusive-writer lock).
+fn track_key(track: &str) -> i64 {
+    let mut h: u64 = 0x6b72_6163_7472_6f62;
+    for b in track.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    i64::from_ne_bytes((h | 2).to_ne_bytes())
 }
 
 fn to_id(v: i64, what: &str) -> Result<NodeId> {
@@ -390,7 +428,8 @@ impl PostgresStore {
             )));
         }
         tx.batch_execute(&format!(
-            "CREATE SCHEMA {schema}; SET LOCAL search_path TO {schema}; {SCHEMA}"
+            "CREATE SCHEMA {schema}; SET LOCAL search_path TO {schema}; {SCHEMA}; {}",
+            MIGRATIONS.join(";")
         ))
         .map_err(|e| pg_err(&label, "cannot create the map", &e))?;
         tx.execute(
@@ -459,17 +498,57 @@ impl PostgresStore {
     }
 
     fn with_client(location: Location, client: Client, read_only: bool) -> Result<PostgresStore> {
-        let store = PostgresStore {
+        let mut store = PostgresStore {
             lock_key: lock_key(&location.schema()),
             location,
             client: std::cell::RefCell::new(client),
             read_only,
             retries: std::cell::Cell::new(0),
             exclusive: false,
+            tracks: Vec::new(),
+            version: std::cell::Cell::new(0),
         };
         store.prepare_session()?;
-        store.check_marker()?;
+        let version = store.check_marker()?;
+        store.version.set(version);
+        if !read_only && version < SCHEMA_VERSION {
+            store.migrate()?;
+        }
         Ok(store)
+    }
+
+    /// Applies the migrations from the map's version on, in one transaction holding the map's
+    /// lock (another writer may have migrated it meanwhile: the version is read again inside).
+    fn migrate(&mut self) -> Result<()> {
+        let label = self.location.label.clone();
+        let version = self.write("migrate the map", |tx, _| {
+            let now: i32 = tx
+                .query_one("SELECT schema_version FROM marker", &[])
+                .what("cannot read the schema version")?
+                .get(0);
+            let now = u32::try_from(now).unwrap_or(0);
+            if now < BASE_VERSION {
+                return Err(Error::new(
+                    ErrorKind::CorruptData,
+                    format!("map {label}: schema version {now} (the first server schema is {BASE_VERSION})"),
+                )
+                .into());
+            }
+            let steps = MIGRATIONS
+                .get((now - BASE_VERSION) as usize..)
+                .unwrap_or(&[]);
+            for step in steps {
+                tx.batch_execute(step).what("cannot migrate the map")?;
+            }
+            tx.execute(
+                "UPDATE marker SET schema_version = $1",
+                &[&(SCHEMA_VERSION as i32)],
+            )
+            .what("cannot migrate the map")?;
+            Ok(SCHEMA_VERSION)
+        })?;
+        self.version.set(version);
+        Ok(())
     }
 
     /// Sets the session's search path to the map's schema (and read-only mode for readers).
@@ -486,8 +565,8 @@ impl PostgresStore {
             .map_err(|e| pg_err(&self.location.label, "cannot open the map", &e))
     }
 
-    /// Refuses a schema that is not a topomap map, or of a newer version.
-    fn check_marker(&self) -> Result<()> {
+    /// Refuses a schema that is not a topomap map, or of a newer version; returns the version.
+    fn check_marker(&self) -> Result<u32> {
         let label = self.location.label.clone();
         let schema = self.location.schema();
         let mut client = self.client.borrow_mut();
@@ -530,7 +609,7 @@ impl PostgresStore {
                 ),
             ));
         }
-        Ok(())
+        Ok(u32::try_from(version).unwrap_or(0))
     }
 
     /// The map's location.
@@ -553,6 +632,9 @@ impl PostgresStore {
             self.exclusive = false;
             self.lock_exclusive()?;
         }
+        for track in std::mem::take(&mut self.tracks) {
+            self.lock_track(&track)?;
+        }
         Ok(())
     }
 
@@ -568,39 +650,68 @@ impl PostgresStore {
         if self.exclusive {
             return Ok(());
         }
+        self.lock_session(self.lock_key ^ 1, "another exclusive writer")?;
+        self.exclusive = true;
+        Ok(())
+    }
+
+    /// Makes this store the only writer of the frames of `track` (one robot's sequence, see
+    /// [`NewFrame::track`]) until it is dropped, beside the writers of other tracks: a
+    /// session-level advisory lock on the map and the track, released by the server when the
+    /// connection ends (also when the process is killed), and taken again after a reconnect.
+    /// Two online builders of one robot would both follow its previous frame; builders of
+    /// different robots share the map (their frames are checked against each other by
+    /// [`NewFrame::expected_seq`]).
+    ///
+    /// Errors: `Busy` naming the holder when another store holds the track; `Io`.
+    pub fn lock_track(&mut self, track: &str) -> Result<()> {
+        if self.tracks.iter().any(|t| t == track) {
+            return Ok(());
+        }
+        let key = self.lock_key ^ track_key(track);
+        let who = if track.is_empty() {
+            "another online builder (without a robot name)".to_string()
+        } else {
+            format!("another online builder of robot `{track}`")
+        };
+        self.lock_session(key, &who)?;
+        self.tracks.push(track.to_string());
+        Ok(())
+    }
+
+    /// Takes the session-level advisory lock `key`, or fails with `Busy` naming `who` holds it.
+    fn lock_session(&mut self, key: i64, who: &str) -> Result<()> {
         let label = self.location.label.clone();
-        let key = self.lock_key ^ 1;
         let client = self.client.get_mut();
         let got: bool = client
             .query_one("SELECT pg_try_advisory_lock($1)", &[&key])
             .map_err(|e| pg_err(&label, "cannot take the writer lock", &e))?
             .get(0);
-        if !got {
-            let (hi, lo) = ((key >> 32) as i32, key as i32);
-            let holder = client
-                .query_opt(
-                    "SELECT a.pid, coalesce(a.application_name, ''), coalesce(host(a.client_addr), 'local')
-                     FROM pg_locks l JOIN pg_stat_activity a ON a.pid = l.pid
-                     WHERE l.locktype = 'advisory' AND l.granted
-                       AND l.classid::bigint = ($1::bigint & 4294967295)
-                       AND l.objid::bigint = ($2::bigint & 4294967295)
-                     LIMIT 1",
-                    &[&i64::from(hi), &i64::from(lo)],
-                )
-                .ok()
-                .flatten()
-                .map(|r| {
-                    let (pid, app, host): (i32, String, String) = (r.get(0), r.get(1), r.get(2));
-                    format!("server backend {pid}, application `{app}` from {host}")
-                })
-                .unwrap_or_else(|| "another client".into());
-            return Err(Error::new(
-                ErrorKind::Busy,
-                format!("map {label}: in use by another exclusive writer ({holder})"),
-            ));
+        if got {
+            return Ok(());
         }
-        self.exclusive = true;
-        Ok(())
+        let (hi, lo) = ((key >> 32) as i32, key as i32);
+        let holder = client
+            .query_opt(
+                "SELECT a.pid, coalesce(a.application_name, ''), coalesce(host(a.client_addr), 'local')
+                 FROM pg_locks l JOIN pg_stat_activity a ON a.pid = l.pid
+                 WHERE l.locktype = 'advisory' AND l.granted
+                   AND l.classid::bigint = ($1::bigint & 4294967295)
+                   AND l.objid::bigint = ($2::bigint & 4294967295)
+                 LIMIT 1",
+                &[&i64::from(hi), &i64::from(lo)],
+            )
+            .ok()
+            .flatten()
+            .map(|r| {
+                let (pid, app, host): (i32, String, String) = (r.get(0), r.get(1), r.get(2));
+                format!("server backend {pid}, application `{app}` from {host}")
+            })
+            .unwrap_or_else(|| "another client".into());
+        Err(Error::new(
+            ErrorKind::Busy,
+            format!("map {label}: in use by {who} ({holder})"),
+        ))
     }
 
     fn check_writable(&self, what: &str) -> Result<()> {
@@ -1128,6 +1239,23 @@ impl MapStore for PostgresStore {
                     return Ok(to_id(row.get(0), "frame node")?);
                 }
             }
+            let next_seq: i64 = tx
+                .query_one("SELECT coalesce(max(seq) + 1, 0) FROM frames", &[])
+                .what("cannot count the frames")?
+                .get(0);
+            if let Some(want) = frame.expected_seq
+                && i64::try_from(want).ok() != Some(next_seq)
+            {
+                return Err(Error::new(
+                    ErrorKind::Conflict,
+                    format!(
+                        "map {label}: frame `{}` was decided after {want} frames, but the map \
+                         holds {next_seq} now (another writer recorded frames since)",
+                        frame.name
+                    ),
+                )
+                .into());
+            }
             let next = next_id(tx)?;
             let (node, n_after, links) = match image {
                 Some(_) => (next, next + 1, with_new_node(links, next)),
@@ -1154,16 +1282,18 @@ impl MapStore for PostgresStore {
                 insert_image(tx, next, im, n).map_err(|e| duplicate(e, &label, im.name))?;
             }
             insert_edges(tx, &links)?;
-            // Only the latest frame keeps its features.
+            // Only the latest frame of each track keeps its features.
             tx.execute(
                 "UPDATE frames SET features = NULL
-                 WHERE seq = (SELECT max(seq) FROM frames) AND features IS NOT NULL",
-                &[],
+                 WHERE seq = (SELECT max(seq) FROM frames WHERE track = $1)
+                   AND features IS NOT NULL",
+                &[&frame.track],
             )
             .what("cannot record a frame")?;
             tx.execute(
-                "INSERT INTO frames (seq, name, node, added, camera, width, height, features, parallax)
-                 VALUES ((SELECT coalesce(max(seq) + 1, 0) FROM frames), $1, $2, $3, $4, $5, $6, $7, $8)",
+                "INSERT INTO frames (seq, name, node, added, camera, width, height, features,
+                                     parallax, track)
+                 VALUES ($9, $1, $2, $3, $4, $5, $6, $7, $8, $10)",
                 &[
                     &frame.name,
                     &i64::from(node),
@@ -1173,6 +1303,8 @@ impl MapStore for PostgresStore {
                     &i64::from(frame.height),
                     &features,
                     &parallax,
+                    &next_seq,
+                    &frame.track,
                 ],
             )
             .map_err(|e| {
@@ -1190,14 +1322,23 @@ impl MapStore for PostgresStore {
     }
 
     fn frames(&self) -> Result<Vec<FrameRecord>> {
+        self.frames_from(0)
+    }
+
+    fn frames_from(&self, from: u64) -> Result<Vec<FrameRecord>> {
         let label = &self.location.label;
-        let rows = self.read("read the frames", |c| {
-            c.query(
-                "SELECT seq, name, node, added, camera, width, height, parallax
-                 FROM frames ORDER BY seq",
-                &[],
-            )
-        })?;
+        // A reader reads an older map as it is: its frames have no track.
+        let track = if self.version.get() >= TRACKS_VERSION {
+            "track"
+        } else {
+            "''::text"
+        };
+        let from = i64::try_from(from).unwrap_or(i64::MAX);
+        let sql = format!(
+            "SELECT seq, name, node, added, camera, width, height, parallax, {track}
+             FROM frames WHERE seq >= $1 ORDER BY seq"
+        );
+        let rows = self.read("read the frames", |c| c.query(&sql, &[&from]))?;
         rows.iter()
             .map(|r| {
                 let parallax: Vec<u8> = r.get(7);
@@ -1210,6 +1351,7 @@ impl MapStore for PostgresStore {
                     width: to_u32(r.get(5), "frame width")?,
                     height: to_u32(r.get(6), "frame height")?,
                     parallax: decode_parallax(label, &parallax)?,
+                    track: r.get(8),
                 })
             })
             .collect()
@@ -1286,6 +1428,36 @@ impl MapStore for PostgresStore {
         rows.iter().map(|r| edge_row(label, r)).collect()
     }
 
+    fn images_from(&self, first: NodeId) -> Result<Vec<ImageRecord>> {
+        let rows = self.read("read the images", |c| {
+            c.query(
+                &format!("SELECT {IMAGE_COLUMNS} FROM images WHERE id >= $1 ORDER BY id"),
+                &[&i64::from(first)],
+            )
+        })?;
+        rows.iter().map(image_row).collect()
+    }
+
+    fn edges_of(&self, pairs: &[(NodeId, NodeId)]) -> Result<Vec<EdgeRecord>> {
+        let label = &self.location.label;
+        if pairs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let a: Vec<i64> = pairs.iter().map(|p| i64::from(p.0)).collect();
+        let b: Vec<i64> = pairs.iter().map(|p| i64::from(p.1)).collect();
+        let rows = self.read("read edges", |c| {
+            c.query(
+                &format!(
+                    "SELECT {EDGE_COLUMNS} FROM edges
+                     WHERE (a, b) IN (SELECT * FROM unnest($1::bigint[], $2::bigint[]))
+                     ORDER BY a, b"
+                ),
+                &[&a, &b],
+            )
+        })?;
+        rows.iter().map(|r| edge_row(label, r)).collect()
+    }
+
     fn set_places(&mut self, name: &str, labels: &[(NodeId, u32)]) -> Result<()> {
         let nodes: Vec<(NodeId, Option<u32>)> = labels.iter().map(|&(v, l)| (v, Some(l))).collect();
         self.set_node_set("place_sets", "places", name, &nodes)
@@ -1318,6 +1490,20 @@ impl MapStore for PostgresStore {
         })
     }
 
+    fn put_blob_if_absent(&mut self, name: &str, bytes: &[u8]) -> Result<Vec<u8>> {
+        self.write(&format!("store blob `{name}`"), |tx, _| {
+            tx.execute(
+                "INSERT INTO blobs (name, data) VALUES ($1, $2) ON CONFLICT (name) DO NOTHING",
+                &[&name, &bytes],
+            )
+            .what("cannot store a blob")?;
+            Ok(tx
+                .query_one("SELECT data FROM blobs WHERE name = $1", &[&name])
+                .what("cannot read a blob")?
+                .get(0))
+        })
+    }
+
     fn blob(&self, name: &str) -> Result<Option<Vec<u8>>> {
         self.read("read a blob", |c| {
             Ok(
@@ -1329,6 +1515,20 @@ impl MapStore for PostgresStore {
 
     fn set_meta(&mut self, key: &str, value: &str) -> Result<()> {
         self.write(&format!("set `{key}`"), |tx, _| upsert_meta(tx, key, value))
+    }
+
+    fn set_meta_if_absent(&mut self, key: &str, value: &str) -> Result<String> {
+        self.write(&format!("set `{key}`"), |tx, _| {
+            tx.execute(
+                "INSERT INTO meta (key, value) VALUES ($1, $2) ON CONFLICT (key) DO NOTHING",
+                &[&key, &value],
+            )
+            .what("cannot store a meta value")?;
+            Ok(tx
+                .query_one("SELECT value FROM meta WHERE key = $1", &[&key])
+                .what("cannot read a meta value")?
+                .get(0))
+        })
     }
 
     fn meta(&self, key: &str) -> Result<Option<String>> {

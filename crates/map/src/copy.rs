@@ -105,6 +105,10 @@ pub fn copy_map(from: &dyn MapStore, to: &mut dyn MapStore) -> Result<CopySummar
                 height: f.height,
                 features: kept.as_ref(),
                 parallax: &f.parallax,
+                track: &f.track,
+                // The copy follows the original frame by frame (another writer on the
+                // destination is a conflict, not a reordering).
+                expected_seq: Some(f.seq),
             };
             let image = f.added.then(|| new_images[f.node as usize]);
             let node = to.add_frame(&frame, image.as_ref(), &links)?;

@@ -65,9 +65,16 @@ pub fn prepare_index_with(
             let vocab = match store.blob(VOCABULARY_BLOB)? {
                 Some(bytes) => decode_vocabulary(&bytes)?,
                 None => {
+                    // Another builder starting the map at the same time may store its own
+                    // first: then every builder uses that one.
                     let vocab = train_vocabulary(config, training, progress)?;
-                    store.put_blob(VOCABULARY_BLOB, &vocab.to_bytes())?;
-                    vocab
+                    let ours = vocab.to_bytes();
+                    let stored = store.put_blob_if_absent(VOCABULARY_BLOB, &ours)?;
+                    if stored == ours {
+                        vocab
+                    } else {
+                        decode_vocabulary(&stored)?
+                    }
                 }
             };
             Ok(vocab_index(vocab))
@@ -77,13 +84,31 @@ pub fn prepare_index_with(
                 Some(bytes) => decode_sample(&bytes)?,
                 None => {
                     let sample = pca_sample(training)?;
-                    store.put_blob(PCA_SAMPLE_BLOB, &encode_sample(KD_PCA_DIMS, &sample))?;
-                    (KD_PCA_DIMS, sample)
+                    let ours = encode_sample(KD_PCA_DIMS, &sample);
+                    let stored = store.put_blob_if_absent(PCA_SAMPLE_BLOB, &ours)?;
+                    if stored == ours {
+                        (KD_PCA_DIMS, sample)
+                    } else {
+                        decode_sample(&stored)?
+                    }
                 }
             };
             kd_index(config, dims, &sample)
         }
         "exhaustive" => exhaustive_index(config),
+        other => Err(unknown(other)),
+    }
+}
+
+/// Whether `store` holds the training state `config`'s index needs (a vocabulary, a PCA sample;
+/// the exhaustive index needs none), so that [`prepare_index`] trains on nothing.
+///
+/// Errors: an unknown index name (`InvalidParameter`); store errors.
+pub fn has_training_state(config: &BuildConfig, store: &dyn MapStore) -> Result<bool> {
+    match config.index.as_str() {
+        "vocabtree" => Ok(store.blob(VOCABULARY_BLOB)?.is_some()),
+        "kdtree" => Ok(store.blob(PCA_SAMPLE_BLOB)?.is_some()),
+        "exhaustive" => Ok(true),
         other => Err(unknown(other)),
     }
 }

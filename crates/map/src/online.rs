@@ -6,7 +6,9 @@
 //! new frame, the index proposes the top `config.candidates` map images (all images for 0); each
 //! is matched and verified (in parallel; the map image is image `a` of
 //! [`evaluate_pair`](topomap_graph::build::evaluate_pair), the frame image `b` under the id it
-//! would get, seed [`pair_seed`]`(config.seed, node, id)`), and scored with the map's similarity.
+//! would get, seed [`pair_seed`]`(`[`frame_seed`]`(config.seed, frame name), node, usize::MAX)`:
+//! the frame's verifications do not depend on the id it gets), and scored with the map's
+//! similarity.
 //!
 //! **A match is a strong link.** The frame is also verified against the previous frame of the
 //! sequence (kept in memory, not stored), whose similarity `S_prev` says how much two views a
@@ -42,10 +44,25 @@
 //! Crash safety and resumption: every frame is one transaction ([`MapStore::add_frame`]) holding
 //! its decision (the node it became or matched), its links with their parallax, and — for a
 //! matched frame — its features as the next frame's reference. A killed process loses at most
-//! the frame in flight, and a resumed build (an existing online map) starts from the recorded
-//! current node, previous frame and parallaxes: killed and resumed, it stores exactly the edges
+//! the frame in flight, and a resumed build (an existing online map) starts from its track's
+//! recorded current node and previous frame, and the recorded parallaxes: killed and resumed, it stores exactly the edges
 //! of an uninterrupted build. (Maps recorded before schema 3 have no frames: they resume
 //! without a previous node or frame.)
+//!
+//! **Many robots.** Several builders may add frames to one map at once, each robot with its own
+//! **track** ([`OnlineBuilder::with_track`]; the frames' [`NewFrame::track`]): the previous
+//! frame and current node are per track, the nodes and links are everybody's. Before every
+//! decision a builder takes in the frames other writers recorded ([`OnlineBuilder::sync`]: their
+//! nodes join its index, so a robot matches and links to the places another robot mapped — a loop
+//! closure between robots), and it stores the frame with [`NewFrame::expected_seq`]: when
+//! another writer recorded a frame in between, the store refuses it with `Conflict`, and the
+//! builder takes in the new frames and decides again (verifications already made are reused).
+//! Every frame was therefore decided on the map of all frames before it, exactly as one builder
+//! would have decided it: **one builder replaying the frames of all tracks in the order the map
+//! recorded them ([`OnlineBuilder::push_as`]) stores the same images, edges and frames**, bit for
+//! bit — which is how the fleet test checks that nothing was lost, duplicated or misattributed.
+//! A track must have one writer at a time (a killed robot's builder, restarted, resumes its track
+//! from its latest recorded frame); the server store's `lock_track` enforces it.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -55,11 +72,13 @@ use serde::Serialize;
 use topomap_geometry::camera::AnyCamera;
 use topomap_graph::build::{ImageInput, PairRecord, invert_pose, pair_seed};
 use topomap_graph::loops::{LoopDecision, LoopReport, PosedLinks, decide, link_votes};
-use topomap_traits::{Error, ErrorKind, FeatureSet, ImageIndex, Outcome, RelativePose, Result};
+use topomap_traits::{
+    Error, ErrorKind, FeatureSet, HasErrorKind, ImageIndex, Outcome, RelativePose, Result,
+};
 
 use crate::build::Extracted;
 use crate::config::{BuildConfig, CONFIG_KEY, Pipeline};
-use crate::index::{fill, prepare_index};
+use crate::index::{fill, has_training_state, prepare_index};
 use crate::map::{camera_for, cameras_of};
 use crate::store::{EdgeKind, EdgeRecord, MapStore, NewFrame, NewImage, NodeId};
 
@@ -102,11 +121,16 @@ pub struct OnlineBuilder<'s> {
     features: Vec<FeatureSet>,
     cameras: Vec<AnyCamera>,
     edges: LinkSet,
-    prev: Option<NodeId>,
-    /// The previous frame of the sequence (features and camera), the reference of a match.
-    last_frame: Option<(FeatureSet, AnyCamera)>,
+    /// The track [`push`](OnlineBuilder::push) adds frames to.
+    track: String,
+    /// Where every track of the map is: its current node and its previous frame.
+    tracks: HashMap<String, TrackState>,
+    /// The frames of the map this builder has taken in (the next frame's sequence number).
+    next_seq: u64,
     pairs_verified: usize,
     loops: LoopReport,
+    conflicts: usize,
+    followed: usize,
 }
 
 impl std::fmt::Debug for OnlineBuilder<'_> {
@@ -114,10 +138,40 @@ impl std::fmt::Debug for OnlineBuilder<'_> {
         f.debug_struct("OnlineBuilder")
             .field("images", &self.features.len())
             .field("edges", &self.edges.links.len())
-            .field("prev", &self.prev)
+            .field("track", &self.track)
+            .field("next_seq", &self.next_seq)
             .field("pairs_verified", &self.pairs_verified)
             .finish()
     }
+}
+
+/// Where one track (one robot's sequence) is.
+#[derive(Default)]
+struct TrackState {
+    /// The node of the track's latest frame (the node it became or matched).
+    prev: Option<NodeId>,
+    /// The track's latest frame, the reference of a match.
+    last: LastFrame,
+}
+
+/// A track's latest frame: in memory, or still in the store.
+#[derive(Default)]
+enum LastFrame {
+    /// No frame (or its features are lost: a map recorded before frames were).
+    #[default]
+    Unknown,
+    /// Its features and camera.
+    Kept(FeatureSet, AnyCamera),
+    /// Recorded by another writer (or before this builder started): frame `seq`, whose
+    /// features are those of `node` when it was added, else kept with the frame.
+    Stored {
+        seq: u64,
+        node: NodeId,
+        added: bool,
+        camera: String,
+        width: u32,
+        height: u32,
+    },
 }
 
 /// What the verifications read (borrowed apart from the store, which is not `Sync`).
@@ -131,6 +185,10 @@ struct Ctx<'a> {
 /// Mixed into the seed of a frame's verification against the previous frame.
 const PREVIOUS_FRAME_SEED: u64 = 0x7072_6576_6672_616d;
 
+/// How many times in a row a frame may lose the race to other writers before
+/// [`OnlineBuilder::push`] gives up with `Conflict`.
+pub const MAX_CONFLICTS: usize = 1000;
+
 /// One verified pair of the online builder.
 #[derive(Clone)]
 struct Scored {
@@ -138,10 +196,40 @@ struct Scored {
     similarity: f64,
 }
 
+/// The verifications of one frame, kept across its attempts (their seeds do not depend on the
+/// id the frame will get, so a frame that lost a race reuses them).
+#[derive(Default)]
+struct FrameCache {
+    with_node: HashMap<NodeId, Scored>,
+    reference: Option<f64>,
+    stored: HashMap<(NodeId, NodeId), Scored>,
+}
+
+/// A frame's decision, before it is stored.
+struct Decision {
+    outcome: FrameOutcome,
+    links: Vec<EdgeRecord>,
+    parallax: Vec<f64>,
+    report: Option<LoopReport>,
+}
+
+/// The seed of a frame's verifications: the build seed mixed with the frame's name (FNV-1a),
+/// so that it does not depend on the id the frame gets, nor on who else writes the map.
+pub fn frame_seed(seed: u64, name: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in name.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    seed ^ h
+}
+
 impl<'s> OnlineBuilder<'s> {
-    /// Starts (or continues) an online build into `store`. A new map stores `config`; an existing
-    /// one must have been built online and its stored config is used. `training` feeds the index
-    /// training when the store has none (e.g. the first frames of the sequence).
+    /// Starts (or continues) an online build into `store`, of the track `""` (one robot's map;
+    /// see [`with_track`](Self::with_track) for a map several robots build). A new map stores
+    /// `config`; an existing one must have been built online and its stored config is used.
+    /// `training` feeds the index training when the store has none (e.g. the first frames of
+    /// the sequence).
     ///
     /// The stored config has `online = true`. A measure that needs σ_global needs it in the
     /// config (an online build cannot estimate it from the whole collection).
@@ -188,30 +276,47 @@ impl<'s> OnlineBuilder<'s> {
         config: &BuildConfig,
         training: &[&FeatureSet],
     ) -> Result<OnlineBuilder<'s>> {
+        Self::with_track(store, config, training, "")
+    }
+
+    /// [`new`](Self::new) for the frames of `track`: one robot of several that build one map at
+    /// once, each with its own track name (see the module docs, "Many robots"). A resumed build
+    /// goes on from the track's latest frame. The caller makes sure only one builder writes a
+    /// track at a time (the server store's `lock_track`).
+    ///
+    /// Errors: as [`new`](Self::new).
+    pub fn with_track(
+        store: &'s mut dyn MapStore,
+        config: &BuildConfig,
+        training: &[&FeatureSet],
+        track: &str,
+    ) -> Result<OnlineBuilder<'s>> {
         let count = store.image_count()?;
         let stored_config = store.meta(CONFIG_KEY)?;
-        let fresh = stored_config.is_none();
-        let config = match stored_config {
-            Some(text) => {
-                let stored = BuildConfig::from_json(&text)?;
-                if !stored.online {
-                    return Err(Error::invalid(
-                        "the map was built in batch; online additions need an online map",
-                    ));
-                }
-                stored
-            }
+        let text = match stored_config {
+            Some(text) => text,
             None if count > 0 => {
                 return Err(Error::new(
                     ErrorKind::CorruptData,
                     format!("the map holds {count} images but has no build config"),
                 ));
             }
-            None => BuildConfig {
-                online: true,
-                ..config.clone()
-            },
+            // A new map: this config, unless another builder starting at the same time stored
+            // its own first.
+            None => {
+                let ours = BuildConfig {
+                    online: true,
+                    ..config.clone()
+                };
+                store.set_meta_if_absent(CONFIG_KEY, &ours.to_json())?
+            }
         };
+        let config = BuildConfig::from_json(&text)?;
+        if !config.online {
+            return Err(Error::invalid(
+                "the map was built in batch; online additions need an online map",
+            ));
+        }
         let pipeline = config.pipeline()?;
         if pipeline.similarity.needs_sigma_global() && config.sigma_global.is_none() {
             return Err(Error::invalid(format!(
@@ -220,54 +325,43 @@ impl<'s> OnlineBuilder<'s> {
                 pipeline.similarity.name()
             )));
         }
-        let images = store.images()?;
-        let mut features = Vec::with_capacity(images.len());
-        for im in &images {
-            features.push(store.features(im.id)?);
-        }
-        let cameras = cameras_of(&images)?;
+        // Maps recorded before frames were (schema < 3) have images without frames: those are
+        // read as they are (no other writer can add to them); every other map is read frame by
+        // frame, as another writer's frames are followed.
+        let old = count > 0 && store.frames_from(0)?.is_empty();
+        let mut features = Vec::new();
+        let mut cameras = Vec::new();
         let mut edges = LinkSet::default();
-        for e in store.edges()? {
-            // A stored link's parallax is not kept: it judges no new link, and is not judged.
-            edges.insert(&e, 0.0);
+        if old {
+            let images = store.images()?;
+            for im in &images {
+                features.push(store.features(im.id)?);
+            }
+            cameras = cameras_of(&images)?;
+            for e in store.edges()? {
+                edges.insert(&e, 0.0);
+            }
         }
-        // A new map trains on `training`; a resumed one on its stored images (when the index
-        // is not stored itself).
-        let stored: Vec<&FeatureSet> = features.iter().collect();
-        let train = if features.is_empty() {
-            training
-        } else {
-            &stored
+        let index = {
+            // A new map trains on `training`; a resumed one on its stored images (when the
+            // index's training state is not stored itself).
+            let loaded: Vec<FeatureSet>;
+            let train: Vec<&FeatureSet> = if count == 0 {
+                training.to_vec()
+            } else if has_training_state(&config, store)? {
+                Vec::new()
+            } else if old {
+                features.iter().collect()
+            } else {
+                loaded = (0..count as NodeId)
+                    .map(|id| store.features(id))
+                    .collect::<Result<_>>()?;
+                loaded.iter().collect()
+            };
+            prepare_index(&config, &train, store)?
         };
-        let index = prepare_index(&config, train, store)?;
         fill(&*index, &features)?;
-        if fresh {
-            store.set_meta(CONFIG_KEY, &config.to_json())?;
-        }
-        // A resumed build goes on where it stopped: the parallax of the links its frames stored,
-        // the current node and the previous frame (its image, or the kept features of a match).
-        let frames = store.frames()?;
-        for f in &frames {
-            for &(a, b, p) in &f.parallax {
-                edges.set_parallax(a, b, p);
-            }
-        }
-        let (prev, last_frame) = match frames.last() {
-            None => (None, None),
-            Some(f) => {
-                let kept = if f.added {
-                    features.get(f.node as usize).cloned()
-                } else {
-                    store.frame_features(f.seq)?
-                };
-                let last = match kept {
-                    Some(feats) => Some((feats, camera_for(&f.camera, f.width, f.height)?)),
-                    None => None,
-                };
-                (Some(f.node), last)
-            }
-        };
-        Ok(OnlineBuilder {
+        let mut builder = OnlineBuilder {
             store,
             config,
             pipeline,
@@ -275,11 +369,17 @@ impl<'s> OnlineBuilder<'s> {
             features,
             cameras,
             edges,
-            prev,
-            last_frame,
+            track: track.to_string(),
+            tracks: HashMap::new(),
+            next_seq: 0,
             pairs_verified: 0,
             loops: LoopReport::default(),
-        })
+            conflicts: 0,
+            followed: 0,
+        };
+        builder.sync()?;
+        builder.followed = 0;
+        Ok(builder)
     }
 
     /// The config in use (the stored one for a resumed map).
@@ -287,23 +387,133 @@ impl<'s> OnlineBuilder<'s> {
         &self.config
     }
 
-    /// The current node (the previous frame's node or the one it matched), if any.
+    /// The current node of this builder's track (its previous frame's node or the one it
+    /// matched), if any.
     pub fn current(&self) -> Option<NodeId> {
-        self.prev
+        self.tracks.get(&self.track).and_then(|t| t.prev)
     }
 
-    /// Number of images in the map.
+    /// The track [`push`](Self::push) adds frames to.
+    pub fn track(&self) -> &str {
+        &self.track
+    }
+
+    /// Number of images in the map (as far as this builder has followed it).
     pub fn image_count(&self) -> usize {
         self.features.len()
     }
 
-    /// Processes the next frame of the sequence (see the module docs): one store transaction at
-    /// most.
+    /// Frames whose first decision lost the race to another writer's frame and were decided
+    /// again (see the module docs, "Many robots").
+    pub fn conflicts(&self) -> usize {
+        self.conflicts
+    }
+
+    /// Nodes other writers added that this builder took into its index since it started.
+    pub fn followed(&self) -> usize {
+        self.followed
+    }
+
+    /// Takes in the frames other writers recorded since this builder last looked: their new
+    /// nodes join the index, their links the loop constraints, their tracks move on. Called by
+    /// [`push`](Self::push) before every decision; a process that only reads (a localizer beside
+    /// the robots) may call it to follow the map. Returns the number of frames taken in.
+    ///
+    /// Errors: store errors; `CorruptData` when the store's frames and images disagree.
+    pub fn sync(&mut self) -> Result<usize> {
+        let frames = self.store.frames_from(self.next_seq)?;
+        if frames.is_empty() {
+            return Ok(0);
+        }
+        let first_new = self.features.len() as NodeId;
+        let added = frames.iter().filter(|f| f.added).count();
+        let records = if added > 0 {
+            self.store.images_from(first_new)?
+        } else {
+            Vec::new()
+        };
+        let mut records = records.into_iter();
+        for f in frames.iter().filter(|f| f.added) {
+            let expected = self.features.len() as NodeId;
+            let record = records.next();
+            let Some(im) = record.filter(|im| im.id == expected && im.id == f.node) else {
+                return Err(Error::new(
+                    ErrorKind::CorruptData,
+                    format!(
+                        "frame {} `{}` added node {}, but the map's next image is not it \
+                         (expected id {expected})",
+                        f.seq, f.name, f.node
+                    ),
+                ));
+            };
+            if im.name != f.name {
+                return Err(Error::new(
+                    ErrorKind::CorruptData,
+                    format!("frame {} `{}` added image `{}`", f.seq, f.name, im.name),
+                ));
+            }
+            let feats = self.store.features(im.id)?;
+            let camera = camera_for(&im.camera, im.width, im.height)?;
+            self.index.insert(u64::from(im.id), &feats)?;
+            self.features.push(feats);
+            self.cameras.push(camera);
+            self.followed += 1;
+        }
+        let pairs: Vec<(NodeId, NodeId)> = frames
+            .iter()
+            .flat_map(|f| f.parallax.iter().map(|&(a, b, _)| (a.min(b), a.max(b))))
+            .collect();
+        let stored: HashMap<(NodeId, NodeId), EdgeRecord> = self
+            .store
+            .edges_of(&pairs)?
+            .into_iter()
+            .map(|e| ((e.a, e.b), e))
+            .collect();
+        for f in &frames {
+            // In the frame's own order, as its writer took them in.
+            for &(a, b, p) in &f.parallax {
+                let Some(e) = stored.get(&(a.min(b), a.max(b))) else {
+                    return Err(Error::new(
+                        ErrorKind::CorruptData,
+                        format!(
+                            "frame {} `{}` stored link ({a}, {b}), which is missing",
+                            f.seq, f.name
+                        ),
+                    ));
+                };
+                self.edges.insert(e, p);
+            }
+            let state = self.tracks.entry(f.track.clone()).or_default();
+            state.prev = Some(f.node);
+            state.last = LastFrame::Stored {
+                seq: f.seq,
+                node: f.node,
+                added: f.added,
+                camera: f.camera.clone(),
+                width: f.width,
+                height: f.height,
+            };
+        }
+        self.next_seq = frames.last().map_or(self.next_seq, |f| f.seq + 1);
+        Ok(frames.len())
+    }
+
+    /// Processes the next frame of this builder's track (see the module docs): one store
+    /// transaction at most.
     ///
     /// Errors: a frame without features, a non-finite keypoint, a camera spec that does not fit
     /// the frame (`InvalidParameter` / `NonFinite`); a duplicate name (from the store); index,
-    /// matcher, verifier and similarity errors; store errors. A failed frame changes nothing.
+    /// matcher, verifier and similarity errors; store errors; `Conflict` after
+    /// [`MAX_CONFLICTS`] lost races in a row. A failed frame changes nothing.
     pub fn push(&mut self, frame: &Extracted) -> Result<FrameOutcome> {
+        let track = self.track.clone();
+        self.push_as(&track, frame)
+    }
+
+    /// [`push`](Self::push) for the frame of another track: one builder replaying the frames of
+    /// several robots in the order a shared map recorded them builds the same map (see the
+    /// module docs). Errors: as [`push`](Self::push).
+    pub fn push_as(&mut self, track: &str, frame: &Extracted) -> Result<FrameOutcome> {
         if frame.features.is_empty() {
             return Err(Error::invalid(format!(
                 "frame {:?} has no features",
@@ -314,25 +524,73 @@ impl<'s> OnlineBuilder<'s> {
             .features
             .check_finite(&format!("frame {:?}", frame.name))?;
         let camera = camera_for(&frame.camera, frame.width, frame.height)?;
-        let new_id = self.features.len() as NodeId;
-        let new = NewImage {
-            name: &frame.name,
-            camera: &frame.camera,
-            width: frame.width,
-            height: frame.height,
-            features: &frame.features,
+        let mut cache = FrameCache::default();
+        let mut lost = 0;
+        loop {
+            self.sync()?;
+            self.load_last(track)?;
+            let decision = self.decide(track, frame, &camera, &mut cache)?;
+            match self.commit(track, frame, &camera, decision) {
+                Err(e) if e.kind() == ErrorKind::Conflict && lost < MAX_CONFLICTS => {
+                    lost += 1;
+                    self.conflicts += 1;
+                }
+                other => return other,
+            }
+        }
+    }
+
+    /// Reads the latest frame of `track` from the store when it is not in memory.
+    fn load_last(&mut self, track: &str) -> Result<()> {
+        let Some(state) = self.tracks.get_mut(track) else {
+            return Ok(());
         };
+        let LastFrame::Stored {
+            seq,
+            node,
+            added,
+            ref camera,
+            width,
+            height,
+        } = state.last
+        else {
+            return Ok(());
+        };
+        let kept = if added {
+            self.features.get(node as usize).cloned()
+        } else {
+            self.store.frame_features(seq)?
+        };
+        state.last = match kept {
+            Some(f) => LastFrame::Kept(f, camera_for(camera, width, height)?),
+            None => LastFrame::Unknown,
+        };
+        Ok(())
+    }
+
+    /// The decision for `frame` of `track` on the map as this builder knows it.
+    fn decide(
+        &mut self,
+        track: &str,
+        frame: &Extracted,
+        camera: &AnyCamera,
+        cache: &mut FrameCache,
+    ) -> Result<Decision> {
+        let new_id = self.features.len() as NodeId;
+        let prev = self.tracks.get(track).and_then(|t| t.prev);
         if new_id == 0 {
-            let id = self.store_frame(frame, new_id, None, Some(&new), &[], &[])?;
-            self.commit_image(id, frame, camera.clone())?;
-            self.prev = Some(id);
-            self.last_frame = Some((frame.features.clone(), camera));
-            return Ok(FrameOutcome::Added {
-                id,
-                linked_to: None,
-                also_linked_to: Vec::new(),
+            return Ok(Decision {
+                outcome: FrameOutcome::Added {
+                    id: 0,
+                    linked_to: None,
+                    also_linked_to: Vec::new(),
+                },
+                links: Vec::new(),
+                parallax: Vec::new(),
+                report: None,
             });
         }
+        let seed = frame_seed(self.config.seed, &frame.name);
         let k = if self.config.candidates == 0 {
             self.features.len()
         } else {
@@ -346,27 +604,52 @@ impl<'s> OnlineBuilder<'s> {
             .map(|c| c.image as NodeId)
             .collect();
         let frame_input = ImageInput::with_camera(&frame.features, camera.as_dyn());
-        let ctx = self.ctx();
-        let scored: Vec<Result<(NodeId, Scored)>> = shortlist
-            .par_iter()
-            .map(|&node| Ok((node, ctx.verify_with_frame(node, new_id, &frame_input)?)))
+        let todo: Vec<NodeId> = shortlist
+            .iter()
+            .copied()
+            .filter(|n| !cache.with_node.contains_key(n))
             .collect();
-        let scored = scored.into_iter().collect::<Result<Vec<_>>>()?;
-        self.pairs_verified += scored.len();
+        let ctx = self.ctx();
+        let fresh: Vec<Result<(NodeId, Scored)>> = todo
+            .par_iter()
+            .map(|&node| {
+                Ok((
+                    node,
+                    ctx.verify_with_frame(node, new_id, seed, &frame_input)?,
+                ))
+            })
+            .collect();
+        for r in fresh {
+            let (n, s) = r?;
+            cache.with_node.insert(n, s);
+            self.pairs_verified += 1;
+        }
+        let scored: Vec<(NodeId, Scored)> = shortlist
+            .iter()
+            .filter_map(|n| cache.with_node.get(n).map(|s| (*n, s.clone())))
+            .collect();
         // The reference: how much this frame shares with the previous frame of the sequence.
-        let reference = match &self.last_frame {
-            Some((f, c)) if self.config.match_similarity.is_none() => {
-                self.pairs_verified += 1;
-                let last = ImageInput::with_camera(f, c.as_dyn());
-                let (_, s) = self.pipeline.score_pair(
-                    (new_id as usize, &last),
-                    (new_id as usize, &frame_input),
-                    &self.config.match_params(),
-                    self.config.sigma_global,
-                    pair_seed(self.config.seed ^ PREVIOUS_FRAME_SEED, new_id as usize, 0),
-                )?;
-                Some(s)
-            }
+        let last = self.tracks.get(track).and_then(|t| match &t.last {
+            LastFrame::Kept(f, c) => Some((f, c)),
+            _ => None,
+        });
+        let reference = match last {
+            Some((f, c)) if self.config.match_similarity.is_none() => match cache.reference {
+                Some(r) => Some(r),
+                None => {
+                    self.pairs_verified += 1;
+                    let last = ImageInput::with_camera(f, c.as_dyn());
+                    let (_, s) = self.pipeline.score_pair(
+                        (new_id as usize, &last),
+                        (new_id as usize, &frame_input),
+                        &self.config.match_params(),
+                        self.config.sigma_global,
+                        pair_seed(seed ^ PREVIOUS_FRAME_SEED, usize::MAX, usize::MAX),
+                    )?;
+                    cache.reference = Some(s);
+                    Some(s)
+                }
+            },
             _ => None,
         };
         let threshold = match (self.config.match_similarity, reference) {
@@ -383,12 +666,19 @@ impl<'s> OnlineBuilder<'s> {
             let mut links = Vec::new();
             let mut parallax = Vec::new();
             let mut report = None;
-            let linked_from = match self.prev {
+            let linked_from = match prev {
                 Some(p) if p != matched => {
                     let (a, b) = (p.min(matched), p.max(matched));
                     if !self.edges.contains(a, b) {
-                        let link = self.ctx().verify_stored(a, b)?;
-                        self.pairs_verified += 1;
+                        let link = match cache.stored.get(&(a, b)) {
+                            Some(l) => l.clone(),
+                            None => {
+                                let l = self.ctx().verify_stored(a, b)?;
+                                self.pairs_verified += 1;
+                                cache.stored.insert((a, b), l.clone());
+                                l
+                            }
+                        };
                         links.push(edge_record(a, b, &link));
                         parallax.push(parallax_of(&link));
                         report = Some(self.edges.judge(&mut links, &parallax));
@@ -397,69 +687,132 @@ impl<'s> OnlineBuilder<'s> {
                 }
                 _ => None,
             };
-            // The frame with its decision and its link, in one transaction.
-            self.store_frame(
-                frame,
-                matched,
-                Some(&frame.features),
-                None,
-                &links,
-                &parallax,
-            )?;
-            if let Some(r) = report {
-                self.loops.add(r);
-            }
-            self.prev = Some(matched);
-            self.last_frame = Some((frame.features.clone(), camera));
-            return Ok(FrameOutcome::Matched {
-                node: matched,
-                similarity,
-                linked_from,
+            return Ok(Decision {
+                outcome: FrameOutcome::Matched {
+                    node: matched,
+                    similarity,
+                    linked_from,
+                },
+                links,
+                parallax,
+                report,
             });
         }
         let mut links = Vec::new();
-        let mut parallaxes = Vec::new();
-        if let Some(p) = self.prev {
+        let mut parallax = Vec::new();
+        if let Some(p) = prev {
             let link = match scored.iter().find(|(n, _)| *n == p) {
                 Some((_, s)) => s.clone(),
-                None => {
-                    self.pairs_verified += 1;
-                    self.ctx().verify_with_frame(p, new_id, &frame_input)?
-                }
+                None => match cache.with_node.get(&p) {
+                    Some(s) => s.clone(),
+                    None => {
+                        self.pairs_verified += 1;
+                        let s = self
+                            .ctx()
+                            .verify_with_frame(p, new_id, seed, &frame_input)?;
+                        cache.with_node.insert(p, s.clone());
+                        s
+                    }
+                },
             };
             links.push(edge_record(p, new_id, &link));
-            parallaxes.push(parallax_of(&link));
+            parallax.push(parallax_of(&link));
         }
         let mut also: Vec<NodeId> = scored
             .iter()
-            .filter(|(n, s)| Some(*n) != self.prev && s.similarity > 0.0)
+            .filter(|(n, s)| Some(*n) != prev && s.similarity > 0.0)
             .map(|(n, _)| *n)
             .collect();
         also.sort_unstable();
         for n in &also {
             if let Some((_, s)) = scored.iter().find(|(m, _)| m == n) {
                 links.push(edge_record(*n, new_id, s));
-                parallaxes.push(parallax_of(s));
+                parallax.push(parallax_of(s));
             }
         }
-        let report = self.edges.judge(&mut links, &parallaxes);
-        let id = self.store_frame(frame, new_id, None, Some(&new), &links, &parallaxes)?;
-        if id != new_id {
+        let report = self.edges.judge(&mut links, &parallax);
+        Ok(Decision {
+            outcome: FrameOutcome::Added {
+                id: new_id,
+                linked_to: prev,
+                also_linked_to: also,
+            },
+            links,
+            parallax,
+            report: Some(report),
+        })
+    }
+
+    /// Stores a decision (one transaction, refused with `Conflict` when another writer recorded
+    /// a frame since this builder's last look) and takes it into memory.
+    fn commit(
+        &mut self,
+        track: &str,
+        frame: &Extracted,
+        camera: &AnyCamera,
+        decision: Decision,
+    ) -> Result<FrameOutcome> {
+        let Decision {
+            outcome,
+            links,
+            parallax,
+            report,
+        } = decision;
+        let with_parallax: Vec<(NodeId, NodeId, f64)> = links
+            .iter()
+            .zip(&parallax)
+            .map(|(l, &p)| (l.a, l.b, p))
+            .collect();
+        let (node, added) = match &outcome {
+            FrameOutcome::Added { id, .. } => (*id, true),
+            FrameOutcome::Matched { node, .. } => (*node, false),
+        };
+        let image = NewImage {
+            name: &frame.name,
+            camera: &frame.camera,
+            width: frame.width,
+            height: frame.height,
+            features: &frame.features,
+        };
+        let record = NewFrame {
+            name: &frame.name,
+            node,
+            camera: &frame.camera,
+            width: frame.width,
+            height: frame.height,
+            features: (!added).then_some(&frame.features),
+            parallax: &with_parallax,
+            track,
+            expected_seq: Some(self.next_seq),
+        };
+        let id = self
+            .store
+            .add_frame(&record, added.then_some(&image), &links)?;
+        if id != node {
             return Err(Error::new(
                 ErrorKind::CorruptData,
-                format!("the store gave the new image id {id}, expected {new_id}"),
+                format!(
+                    "the store gave frame `{}` node {id}, expected {node}",
+                    frame.name
+                ),
             ));
         }
-        self.commit_image(id, frame, camera.clone())?;
-        self.loops.add(report);
-        let linked_to = self.prev;
-        self.prev = Some(id);
-        self.last_frame = Some((frame.features.clone(), camera));
-        Ok(FrameOutcome::Added {
-            id,
-            linked_to,
-            also_linked_to: also,
-        })
+        self.next_seq += 1;
+        for (l, &p) in links.iter().zip(&parallax) {
+            self.edges.insert(l, p);
+        }
+        if added {
+            self.index.insert(u64::from(id), &frame.features)?;
+            self.features.push(frame.features.clone());
+            self.cameras.push(camera.clone());
+        }
+        if let Some(r) = report {
+            self.loops.add(r);
+        }
+        let state = self.tracks.entry(track.to_string()).or_default();
+        state.prev = Some(node);
+        state.last = LastFrame::Kept(frame.features.clone(), camera.clone());
+        Ok(outcome)
     }
 
     /// What the loop constraints did to this builder's new links so far (see the module docs).
@@ -470,47 +823,6 @@ impl<'s> OnlineBuilder<'s> {
     /// Image pairs verified so far.
     pub fn pairs_verified(&self) -> usize {
         self.pairs_verified
-    }
-
-    /// Records `frame` with its decision (`node`; `image` when it becomes a new node, `features`
-    /// kept for a match) and its `links` (one parallax each) in one transaction, then takes the
-    /// links into the in-memory link set. Returns the frame's node as the store gave it.
-    fn store_frame(
-        &mut self,
-        frame: &Extracted,
-        node: NodeId,
-        features: Option<&FeatureSet>,
-        image: Option<&NewImage<'_>>,
-        links: &[EdgeRecord],
-        parallax: &[f64],
-    ) -> Result<NodeId> {
-        let with_parallax: Vec<(NodeId, NodeId, f64)> = links
-            .iter()
-            .zip(parallax)
-            .map(|(l, &p)| (l.a, l.b, p))
-            .collect();
-        let record = NewFrame {
-            name: &frame.name,
-            node,
-            camera: &frame.camera,
-            width: frame.width,
-            height: frame.height,
-            features,
-            parallax: &with_parallax,
-        };
-        let id = self.store.add_frame(&record, image, links)?;
-        for (l, &p) in links.iter().zip(parallax) {
-            self.edges.insert(l, p);
-        }
-        Ok(id)
-    }
-
-    /// In-memory state after the store committed image `id`.
-    fn commit_image(&mut self, id: NodeId, frame: &Extracted, camera: AnyCamera) -> Result<()> {
-        self.index.insert(u64::from(id), &frame.features)?;
-        self.features.push(frame.features.clone());
-        self.cameras.push(camera);
-        Ok(())
     }
 
     fn ctx(&self) -> Ctx<'_> {
@@ -524,11 +836,13 @@ impl<'s> OnlineBuilder<'s> {
 }
 
 impl Ctx<'_> {
-    /// Verifies stored node `node` (image `a`) against the frame (image `b`, id `frame_id`).
+    /// Verifies stored node `node` (image `a`) against the frame (image `b`, id `frame_id`), with
+    /// the frame's seed `seed` ([`frame_seed`]).
     fn verify_with_frame(
         &self,
         node: NodeId,
         frame_id: NodeId,
+        seed: u64,
         frame: &ImageInput<'_>,
     ) -> Result<Scored> {
         let (Some(f), Some(c)) = (
@@ -538,7 +852,13 @@ impl Ctx<'_> {
             return Err(Error::invalid(format!("node {node} outside the map")));
         };
         let stored = ImageInput::with_camera(f, c.as_dyn());
-        self.score(node as usize, &stored, frame_id as usize, frame)
+        self.score(
+            node as usize,
+            &stored,
+            frame_id as usize,
+            frame,
+            pair_seed(seed, node as usize, usize::MAX),
+        )
     }
 
     /// Verifies two stored nodes `a < b`.
@@ -550,7 +870,13 @@ impl Ctx<'_> {
             }
         };
         let (ia, ib) = (get(a)?, get(b)?);
-        self.score(a as usize, &ia, b as usize, &ib)
+        self.score(
+            a as usize,
+            &ia,
+            b as usize,
+            &ib,
+            pair_seed(self.config.seed, a as usize, b as usize),
+        )
     }
 
     fn score(
@@ -559,13 +885,14 @@ impl Ctx<'_> {
         ia: &ImageInput<'_>,
         b: usize,
         ib: &ImageInput<'_>,
+        seed: u64,
     ) -> Result<Scored> {
         let (record, similarity) = self.pipeline.score_pair(
             (a, ia),
             (b, ib),
             &self.config.match_params(),
             self.config.sigma_global,
-            pair_seed(self.config.seed, a, b),
+            seed,
         )?;
         Ok(Scored { record, similarity })
     }
@@ -623,13 +950,6 @@ fn verified_pose(e: &EdgeRecord) -> Option<RelativePose> {
 impl LinkSet {
     fn contains(&self, a: NodeId, b: NodeId) -> bool {
         self.links.contains_key(&(a.min(b), a.max(b)))
-    }
-
-    /// Sets the parallax of a link already in the set (a resumed build's stored links).
-    fn set_parallax(&mut self, a: NodeId, b: NodeId, parallax: f64) {
-        if let Some(l) = self.links.get_mut(&(a.min(b), a.max(b))) {
-            l.1 = parallax;
-        }
     }
 
     fn insert(&mut self, e: &EdgeRecord, parallax: f64) {

@@ -28,6 +28,10 @@
 //! next frame's reference), `parallax BLOB` (the links the frame stored, 16 bytes each: `a`, `b`
 //! as little-endian `u32`, the parallax as `f64`).
 //!
+//! Version 4 adds `frames.track TEXT NOT NULL DEFAULT ''` (the robot or camera stream a frame
+//! belongs to, [`NewFrame::track`]) and the index `frames_track ON frames (track, seq)`: the
+//! latest frame of *each* track keeps its features.
+//!
 //! - `features` is a [`topomap_features::serialize`] blob (versioned, CRC-checked).
 //! - `outcome` is `verified`, `planar`, `pure_rotation`, `too_few_inliers`, `degenerate` or NULL;
 //!   `kind` is `pair` or `sequence`.
@@ -182,10 +186,16 @@ const MIGRATIONS: &[&str] = &[
         features BLOB,
         parallax BLOB NOT NULL CHECK (length(parallax) % 16 = 0)
     );",
+    // 3 → 4: frames of several robots (tracks) in one map.
+    "ALTER TABLE frames ADD COLUMN track TEXT NOT NULL DEFAULT '';
+    CREATE INDEX frames_track ON frames (track, seq);",
 ];
 
 /// The first schema version with the `frames` table.
 const FRAMES_VERSION: u32 = 3;
+
+/// The first schema version with `frames.track`.
+const TRACKS_VERSION: u32 = 4;
 
 /// The tables every map file holds (checked on open).
 const TABLES: &[&str] = &[
@@ -1280,6 +1290,23 @@ impl MapStore for SqliteStore {
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .map_err(|e| sql_err(label, "cannot begin a transaction", e))?;
+        let next_seq: i64 = tx
+            .query_row("SELECT coalesce(max(seq) + 1, 0) FROM frames", [], |r| {
+                r.get(0)
+            })
+            .map_err(|e| sql_err(label, "cannot count the frames", e))?;
+        if let Some(want) = frame.expected_seq
+            && i64::try_from(want).ok() != Some(next_seq)
+        {
+            return Err(Error::new(
+                ErrorKind::Conflict,
+                format!(
+                    "map {label}: frame `{}` was decided after {want} frames, but the map holds \
+                     {next_seq} now (another writer recorded frames since)",
+                    frame.name
+                ),
+            ));
+        }
         let next = Self::next_id(&tx, label)?;
         let (node, n_after) = match image {
             Some(im) => {
@@ -1332,17 +1359,18 @@ impl MapStore for SqliteStore {
             parallax.extend_from_slice(&p.to_le_bytes());
         }
         let err = |e| sql_err(label, &format!("cannot record frame `{}`", frame.name), e);
-        // Only the latest frame keeps its features: only the previous one can hold any (a lookup
-        // by the primary key, not a scan of every frame).
+        // Only the latest frame of each track keeps its features: only the track's previous one
+        // can hold any (a lookup in the index on (track, seq), not a scan of every frame).
         tx.execute(
             "UPDATE frames SET features = NULL
-             WHERE seq = (SELECT max(seq) FROM frames) AND features IS NOT NULL",
-            [],
+             WHERE seq = (SELECT max(seq) FROM frames WHERE track = ?1) AND features IS NOT NULL",
+            [frame.track],
         )
         .map_err(err)?;
         tx.execute(
-            "INSERT INTO frames (seq, name, node, added, camera, width, height, features, parallax)
-             VALUES ((SELECT coalesce(max(seq) + 1, 0) FROM frames), ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            "INSERT INTO frames (seq, name, node, added, camera, width, height, features, parallax,
+                                 track)
+             VALUES (?9, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?10)",
             params![
                 frame.name,
                 node,
@@ -1351,7 +1379,9 @@ impl MapStore for SqliteStore {
                 frame.width,
                 frame.height,
                 features,
-                parallax
+                parallax,
+                next_seq,
+                frame.track
             ],
         )
         .map_err(|e| match kind_of(&e) {
@@ -1367,18 +1397,30 @@ impl MapStore for SqliteStore {
     }
 
     fn frames(&self) -> Result<Vec<FrameRecord>> {
+        self.frames_from(0)
+    }
+
+    fn frames_from(&self, from: u64) -> Result<Vec<FrameRecord>> {
         let label = &self.label;
-        if self.schema_version()? < FRAMES_VERSION {
+        let version = self.schema_version()?;
+        if version < FRAMES_VERSION {
             return Ok(Vec::new());
         }
+        // A read-only store reads a version-3 file without migrating it: its frames have no track.
+        let track = if version >= TRACKS_VERSION {
+            "track"
+        } else {
+            "''"
+        };
         let mut stmt = self
             .conn
-            .prepare_cached(
-                "SELECT seq, name, node, added, camera, width, height, parallax FROM frames ORDER BY seq",
-            )
+            .prepare_cached(&format!(
+                "SELECT seq, name, node, added, camera, width, height, parallax, {track}
+                 FROM frames WHERE seq >= ?1 ORDER BY seq"
+            ))
             .map_err(|e| sql_err(label, "cannot read frames", e))?;
         let rows = stmt
-            .query_map([], |r| {
+            .query_map([i64::try_from(from).unwrap_or(i64::MAX)], |r| {
                 Ok((
                     r.get::<_, i64>(0)?,
                     r.get::<_, String>(1)?,
@@ -1388,47 +1430,52 @@ impl MapStore for SqliteStore {
                     r.get::<_, u32>(5)?,
                     r.get::<_, u32>(6)?,
                     r.get::<_, Vec<u8>>(7)?,
+                    r.get::<_, String>(8)?,
                 ))
             })
             .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
             .map_err(|e| sql_err(label, "cannot read frames", e))?;
         rows.into_iter()
-            .map(|(seq, name, node, added, camera, width, height, blob)| {
-                let seq = u64::try_from(seq).map_err(|_| {
-                    Error::new(
-                        ErrorKind::CorruptData,
-                        format!("map {label}: frame `{name}` has sequence number {seq}"),
-                    )
-                })?;
-                if blob.len() % 16 != 0 {
-                    return Err(Error::new(
-                        ErrorKind::CorruptData,
-                        format!(
-                            "map {label}: frame `{name}`: parallax of {} bytes",
-                            blob.len()
-                        ),
-                    ));
-                }
-                let parallax = blob
-                    .chunks_exact(16)
-                    .map(|c| {
-                        let u = |i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
-                        let mut f = [0u8; 8];
-                        f.copy_from_slice(&c[8..16]);
-                        (u(0), u(4), f64::from_le_bytes(f))
+            .map(
+                |(seq, name, node, added, camera, width, height, blob, track)| {
+                    let seq = u64::try_from(seq).map_err(|_| {
+                        Error::new(
+                            ErrorKind::CorruptData,
+                            format!("map {label}: frame `{name}` has sequence number {seq}"),
+                        )
+                    })?;
+                    if blob.len() % 16 != 0 {
+                        return Err(Error::new(
+                            ErrorKind::CorruptData,
+                            format!(
+                                "map {label}: frame `{name}`: parallax of {} bytes",
+                                blob.len()
+                            ),
+                        ));
+                    }
+                    let parallax = blob
+                        .chunks_exact(16)
+                        .map(|c| {
+                            let u =
+                                |i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+                            let mut f = [0u8; 8];
+                            f.copy_from_slice(&c[8..16]);
+                            (u(0), u(4), f64::from_le_bytes(f))
+                        })
+                        .collect();
+                    Ok(FrameRecord {
+                        seq,
+                        name,
+                        node,
+                        added,
+                        camera,
+                        width,
+                        height,
+                        parallax,
+                        track,
                     })
-                    .collect();
-                Ok(FrameRecord {
-                    seq,
-                    name,
-                    node,
-                    added,
-                    camera,
-                    width,
-                    height,
-                    parallax,
-                })
-            })
+                },
+            )
             .collect()
     }
 
@@ -1543,6 +1590,36 @@ impl MapStore for SqliteStore {
         )
     }
 
+    fn images_from(&self, first: NodeId) -> Result<Vec<ImageRecord>> {
+        let label = &self.label;
+        let mut stmt = self
+            .conn
+            .prepare_cached(&format!(
+                "SELECT {IMAGE_COLUMNS} FROM images WHERE id >= ?1 ORDER BY id"
+            ))
+            .map_err(|e| sql_err(label, "cannot read images", e))?;
+        let rows = stmt
+            .query_map([first], image_row)
+            .and_then(|rows| rows.collect::<rusqlite::Result<Vec<_>>>())
+            .map_err(|e| sql_err(label, "cannot read images", e))?;
+        Ok(rows)
+    }
+
+    fn edges_of(&self, pairs: &[(NodeId, NodeId)]) -> Result<Vec<EdgeRecord>> {
+        let mut sorted = pairs.to_vec();
+        sorted.sort_unstable();
+        sorted.dedup();
+        let mut out = Vec::with_capacity(sorted.len());
+        for (a, b) in sorted {
+            out.extend(self.query_edges(
+                &format!("SELECT {EDGE_COLUMNS} FROM edges WHERE a = ?1 AND b = ?2"),
+                [a, b],
+                "edges",
+            )?);
+        }
+        Ok(out)
+    }
+
     fn set_places(&mut self, name: &str, labels: &[(NodeId, u32)]) -> Result<()> {
         self.check_writable(&format!("write labeling `{name}`"))?;
         let label = self.label.as_str();
@@ -1620,6 +1697,28 @@ impl MapStore for SqliteStore {
         Ok(())
     }
 
+    fn put_blob_if_absent(&mut self, name: &str, bytes: &[u8]) -> Result<Vec<u8>> {
+        self.check_writable(&format!("write blob `{name}`"))?;
+        let label = self.label.as_str();
+        let ctx = format!("cannot write blob `{name}`");
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        tx.execute(
+            "INSERT INTO blobs (name, data) VALUES (?1, ?2) ON CONFLICT (name) DO NOTHING",
+            params![name, bytes],
+        )
+        .map_err(|e| sql_err(label, &ctx, e))?;
+        let stored: Vec<u8> = tx
+            .query_row("SELECT data FROM blobs WHERE name = ?1", [name], |r| {
+                r.get(0)
+            })
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        tx.commit().map_err(|e| sql_err(label, &ctx, e))?;
+        Ok(stored)
+    }
+
     fn blob(&self, name: &str) -> Result<Option<Vec<u8>>> {
         self.conn
             .query_row("SELECT data FROM blobs WHERE name = ?1", [name], |r| {
@@ -1633,6 +1732,26 @@ impl MapStore for SqliteStore {
         self.check_writable(&format!("set `{key}`"))?;
         let label = self.label.as_str();
         set_meta_in(&self.conn, label, key, value)
+    }
+
+    fn set_meta_if_absent(&mut self, key: &str, value: &str) -> Result<String> {
+        self.check_writable(&format!("set `{key}`"))?;
+        let label = self.label.as_str();
+        let ctx = format!("cannot set `{key}`");
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        tx.execute(
+            "INSERT INTO meta (key, value) VALUES (?1, ?2) ON CONFLICT (key) DO NOTHING",
+            params![key, value],
+        )
+        .map_err(|e| sql_err(label, &ctx, e))?;
+        let stored: String = tx
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .map_err(|e| sql_err(label, &ctx, e))?;
+        tx.commit().map_err(|e| sql_err(label, &ctx, e))?;
+        Ok(stored)
     }
 
     fn meta(&self, key: &str) -> Result<Option<String>> {

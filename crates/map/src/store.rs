@@ -6,4 +6,4 @@ pub use topomap_traits::store::*;
 
 /// The schema version this build writes and reads. Older files are migrated on open; newer ones
 /// are refused with [`ErrorKind::Unsupported`](topomap_traits::ErrorKind::Unsupported).
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
