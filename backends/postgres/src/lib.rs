@@ -366,6 +366,9 @@ pub struct PostgresStore {
     tracks: Vec<String>,
     /// The schema version of the open map (read at open, set by a migration).
     version: std::cell::Cell<u32>,
+    /// A read reconnected: the session locks (exclusive writer, tracks) are to be taken again
+    /// before the next write.
+    relock: std::cell::Cell<bool>,
     /// The advisory-lock key of the map (from its schema name).
     lock_key: i64,
 }
@@ -507,6 +510,7 @@ impl PostgresStore {
             exclusive: false,
             tracks: Vec::new(),
             version: std::cell::Cell::new(0),
+            relock: std::cell::Cell::new(false),
         };
         store.prepare_session()?;
         let version = store.check_marker()?;
@@ -628,14 +632,31 @@ impl PostgresStore {
     fn reconnect(&mut self) -> Result<()> {
         *self.client.get_mut() = self.location.connect()?;
         self.prepare_session()?;
-        if self.exclusive {
-            self.exclusive = false;
-            self.lock_exclusive()?;
+        self.take_locks_again()
+    }
+
+    /// Takes the session locks this store held again (on a new connection).
+    /// When one cannot be taken, the store still wants them all (`relock` stays set).
+    fn take_locks_again(&mut self) -> Result<()> {
+        self.relock.set(false);
+        let exclusive = std::mem::replace(&mut self.exclusive, false);
+        let tracks = std::mem::take(&mut self.tracks);
+        let mut result = if exclusive {
+            self.lock_exclusive()
+        } else {
+            Ok(())
+        };
+        for t in &tracks {
+            if result.is_ok() {
+                result = self.lock_track(t);
+            }
         }
-        for track in std::mem::take(&mut self.tracks) {
-            self.lock_track(&track)?;
+        if result.is_err() {
+            self.exclusive = exclusive;
+            self.tracks = tracks;
+            self.relock.set(true);
         }
-        Ok(())
+        result
     }
 
     /// Makes this store the map's **exclusive writer** until it is dropped (a session-level
@@ -737,6 +758,14 @@ impl PostgresStore {
         let key = self.lock_key;
         let mut attempt = 0u32;
         loop {
+            // After a reconnect: this session's locks first (another holder is an error; a
+            // server still away fails the attempt below, which is retried).
+            if self.relock.get()
+                && let Err(e) = self.take_locks_again()
+                && e.kind() == ErrorKind::Busy
+            {
+                return Err(e);
+            }
             let retry = attempt > 0;
             let result = (|| -> TxResult<T> {
                 let mut tx = self.client.get_mut().transaction().what("cannot begin")?;
@@ -789,6 +818,8 @@ impl PostgresStore {
                     {
                         *self.client.borrow_mut() = c;
                         let _ = self.prepare_session();
+                        // The new session holds none of this store's locks yet.
+                        self.relock.set(self.exclusive || !self.tracks.is_empty());
                     }
                 }
                 Err(e) => return Err(pg_err(label, &gave_up(what, "", attempt), &e)),
