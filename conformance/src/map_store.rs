@@ -305,8 +305,9 @@ pub fn frames_keep_their_decisions(store: &mut dyn MapStore) -> Result<(), Strin
 }
 
 /// Frames of several writers: each track's latest matched frame keeps its features; a frame
-/// decided on an older map (`expected_seq` behind) is refused with `Conflict` and changes
-/// nothing, one at the right number is stored; `frames_from`, `images_from` and `edges_of` agree
+/// decided on a map that has since gained a node or a link (`expected_seq` before them) is
+/// refused with `Conflict` and changes nothing, one decided before frames that only matched is
+/// stored; `frames_from`, `images_from` and `edges_of` agree
 /// with the whole reads; `set_meta_if_absent` and `put_blob_if_absent` keep the first value.
 /// Errors: a message.
 pub fn frames_of_many_writers(store: &mut dyn MapStore) -> Result<(), String> {
@@ -349,49 +350,78 @@ pub fn frames_of_many_writers(store: &mut dyn MapStore) -> Result<(), String> {
     if kept(store, 2)? != Some(fb.descriptors().to_vec()) {
         return Err("track b's latest frame does not keep its features".into());
     }
-    // Decided before b0 was recorded: refused, nothing changed.
-    let before = (
-        store.frames().map_err(e("frames"))?,
-        store.image_count().map_err(e("image_count"))?,
-    );
+    // Decided before a0 added its node: refused, nothing changed.
     let link = EdgeRecord {
         a: 0,
         b: NEW_NODE,
         ..edges_among(2, 5)[0].clone()
     };
-    match store.add_frame(
-        &frame("a2", 0, None, "a", Some(2)),
+    let refused = |store: &mut dyn MapStore,
+                   f: &NewFrame<'_>,
+                   im: Option<&NewImage<'_>>,
+                   links: &[EdgeRecord],
+                   why: &str|
+     -> Result<(), String> {
+        let before = (
+            store.frames().map_err(e("frames"))?,
+            store.image_count().map_err(e("image_count"))?,
+            store.edges().map_err(e("edges"))?,
+        );
+        match store.add_frame(f, im, links) {
+            Err(err) if err.kind() == ErrorKind::Conflict => {}
+            Err(err) => return Err(format!("{why}: failed with {err}, not Conflict")),
+            Ok(_) => return Err(format!("{why}: stored")),
+        }
+        let after = (
+            store.frames().map_err(e("frames"))?,
+            store.image_count().map_err(e("image_count"))?,
+            store.edges().map_err(e("edges"))?,
+        );
+        if before != after {
+            return Err(format!("{why}: the refused frame changed the map"));
+        }
+        Ok(())
+    };
+    refused(
+        store,
+        &frame("a2", 0, None, "a", Some(0)),
         Some(&image("a2", &fa)),
         std::slice::from_ref(&link),
-    ) {
-        Err(err) if err.kind() == ErrorKind::Conflict => {}
-        Err(err) => return Err(format!("a stale frame failed with {err}, not Conflict")),
-        Ok(_) => return Err("a frame decided on an older map was stored".into()),
-    }
-    let after = (
-        store.frames().map_err(e("frames"))?,
-        store.image_count().map_err(e("image_count"))?,
-    );
-    if before != after || !store.edges().map_err(e("edges"))?.is_empty() {
-        return Err("the refused frame changed the map".into());
-    }
+        "a frame decided before a node was added",
+    )?;
+    // Decided after a0: the frames since only matched, without links, and do not conflict.
     let id = store
         .add_frame(
-            &frame("a2", 0, None, "a", Some(3)),
+            &frame("a2", 0, None, "a", Some(1)),
             Some(&image("a2", &fa)),
             std::slice::from_ref(&link),
         )
-        .map_err(e("add_frame a2 at the right number"))?;
+        .map_err(e("add_frame a2 after frames that changed nothing"))?;
     if id != 1 {
         return Err(format!("frame a2 became node {id}, expected 1"));
     }
-    // Track a moved on: its older frame's features are dropped, track b's stay.
-    if kept(store, 1)?.is_some() || kept(store, 2)?.is_none() {
-        return Err("a new frame of track a did not drop only track a's kept features".into());
+    // A frame that stored a link (b1) conflicts with one decided before it.
+    let with_link = NewFrame {
+        parallax: &[(0, 1, 2.0)],
+        ..frame("b1", 1, Some(&fb), "b", Some(4))
+    };
+    store
+        .add_frame(&with_link, None, &[edges_among(2, 6)[0].clone()])
+        .map_err(e("add_frame b1 (matched, with a link)"))?;
+    refused(
+        store,
+        &frame("a3", 1, Some(&fa), "a", Some(4)),
+        None,
+        &[],
+        "a frame decided before a link was stored",
+    )?;
+    // Track a moved on (a2), then track b (b1): their older frames' features are dropped.
+    if kept(store, 1)?.is_some() || kept(store, 2)?.is_some() || kept(store, 4)?.is_none() {
+        return Err("a new frame of a track did not drop only that track's kept features".into());
     }
     let frames = store.frames().map_err(e("frames"))?;
     let tracks: Vec<&str> = frames.iter().map(|f| f.track.as_str()).collect();
-    if tracks != ["a", "a", "b", "a"] {
+    if tracks != ["a", "a", "b", "a", "b"] {
         return Err(format!("tracks came back as {tracks:?}"));
     }
     if store.frames_from(2).map_err(e("frames_from"))? != frames[2..] {

@@ -73,10 +73,11 @@ pub struct NewFrame<'a> {
     /// The sequence the frame belongs to: one robot's (or one camera's) stream of frames. A map
     /// many robots build at once holds one track per robot; a single robot's map uses `""`.
     pub track: &'a str,
-    /// The sequence number the frame must get: the writer decided on the map as it was after
-    /// frames `0 .. expected_seq`. When another writer recorded a frame since, the call fails
-    /// with [`Conflict`](crate::ErrorKind::Conflict) and changes nothing (the writer reads the
-    /// new frames and decides again). `None`: whatever number comes next.
+    /// The map the writer decided on: the map as it was after frames `0 .. expected_seq`. When a
+    /// frame recorded since added a node or a link (what a decision reads), the call fails with
+    /// [`Conflict`](crate::ErrorKind::Conflict) and changes nothing (the writer reads the new
+    /// frames and decides again); frames of other tracks that only matched a node without a link
+    /// change nothing a decision reads and do not conflict. `None`: no check.
     pub expected_seq: Option<u64>,
 }
 
@@ -193,7 +194,8 @@ pub trait MapStore: Send {
     /// number the next one). The kept features of the track's previous frame are dropped.
     /// Returns the frame's node.
     ///
-    /// Errors: `Conflict` when `frame.expected_seq` is not the next sequence number;
+    /// Errors: `Conflict` when a frame recorded from `frame.expected_seq` on added a node or a
+    /// link;
     /// `InvalidParameter` for a frame name already recorded, a matched node that does not
     /// exist, an image named otherwise than the frame, a bad link; `Unsupported` on a store
     /// without frames.

@@ -1274,18 +1274,27 @@ impl MapStore for PostgresStore {
                 .query_one("SELECT coalesce(max(seq) + 1, 0) FROM frames", &[])
                 .what("cannot count the frames")?
                 .get(0);
-            if let Some(want) = frame.expected_seq
-                && i64::try_from(want).ok() != Some(next_seq)
-            {
-                return Err(Error::new(
-                    ErrorKind::Conflict,
-                    format!(
-                        "map {label}: frame `{}` was decided after {want} frames, but the map \
-                         holds {next_seq} now (another writer recorded frames since)",
-                        frame.name
-                    ),
-                )
-                .into());
+            if let Some(after) = frame.expected_seq {
+                let after = i64::try_from(after).unwrap_or(i64::MAX);
+                let changed: i64 = tx
+                    .query_one(
+                        "SELECT count(*) FROM frames
+                         WHERE seq >= $1 AND (added OR length(parallax) > 0)",
+                        &[&after],
+                    )
+                    .what("cannot count the frames")?
+                    .get(0);
+                if changed > 0 {
+                    return Err(Error::new(
+                        ErrorKind::Conflict,
+                        format!(
+                            "map {label}: frame `{}` was decided after {after} frames; {changed} \
+                             frames since added nodes or links (another writer)",
+                            frame.name
+                        ),
+                    )
+                    .into());
+                }
             }
             let next = next_id(tx)?;
             let (node, n_after, links) = match image {

@@ -55,10 +55,12 @@
 //! decision a builder takes in the frames other writers recorded ([`OnlineBuilder::sync`]: their
 //! nodes join its index, so a robot matches and links to the places another robot mapped — a loop
 //! closure between robots), and it stores the frame with [`NewFrame::expected_seq`]: when
-//! another writer recorded a frame in between, the store refuses it with `Conflict`, and the
-//! builder takes in the new frames and decides again (verifications already made are reused).
-//! Every frame was therefore decided on the map of all frames before it, exactly as one builder
-//! would have decided it: **one builder replaying the frames of all tracks in the order the map
+//! another writer's frame added a node or a link in between, the store refuses it with
+//! `Conflict`, and the builder takes in the new frames and decides again (verifications already
+//! made are reused). Frames of other tracks that matched a node without a link change nothing a
+//! decision reads (nodes, links; a track's own state is its own) and do not conflict. Every
+//! frame was therefore decided on the nodes and links of all frames before it, exactly as one
+//! builder would have decided it: **one builder replaying the frames of all tracks in the order the map
 //! recorded them ([`OnlineBuilder::push_as`]) stores the same images, edges and frames**, bit for
 //! bit — which is how the fleet test checks that nothing was lost, duplicated or misattributed.
 //! A track must have one writer at a time (a killed robot's builder, restarted, resumes its track
@@ -127,6 +129,10 @@ pub struct OnlineBuilder<'s> {
     tracks: HashMap<String, TrackState>,
     /// The frames of the map this builder has taken in (the next frame's sequence number).
     next_seq: u64,
+    /// Frames this builder stored that [`sync`](OnlineBuilder::sync) has not passed yet (their
+    /// sequence numbers are not known: frames of other tracks that change nothing may precede
+    /// them).
+    own: std::collections::HashSet<String>,
     pairs_verified: usize,
     loops: LoopReport,
     conflicts: usize,
@@ -372,6 +378,7 @@ impl<'s> OnlineBuilder<'s> {
             track: track.to_string(),
             tracks: HashMap::new(),
             next_seq: 0,
+            own: Default::default(),
             pairs_verified: 0,
             loops: LoopReport::default(),
             conflicts: 0,
@@ -421,10 +428,13 @@ impl<'s> OnlineBuilder<'s> {
     ///
     /// Errors: store errors; `CorruptData` when the store's frames and images disagree.
     pub fn sync(&mut self) -> Result<usize> {
-        let frames = self.store.frames_from(self.next_seq)?;
-        if frames.is_empty() {
+        let mut frames = self.store.frames_from(self.next_seq)?;
+        let Some(last_seq) = frames.last().map(|f| f.seq) else {
             return Ok(0);
-        }
+        };
+        // This builder's own frames are in memory already.
+        frames.retain(|f| !self.own.remove(&f.name));
+        self.next_seq = last_seq + 1;
         let first_new = self.features.len() as NodeId;
         let added = frames.iter().filter(|f| f.added).count();
         let records = if added > 0 {
@@ -494,7 +504,6 @@ impl<'s> OnlineBuilder<'s> {
                 height: f.height,
             };
         }
-        self.next_seq = frames.last().map_or(self.next_seq, |f| f.seq + 1);
         Ok(frames.len())
     }
 
@@ -743,8 +752,8 @@ impl<'s> OnlineBuilder<'s> {
         })
     }
 
-    /// Stores a decision (one transaction, refused with `Conflict` when another writer recorded
-    /// a frame since this builder's last look) and takes it into memory.
+    /// Stores a decision (one transaction, refused with `Conflict` when another writer stored a
+    /// node or a link since this builder's last look) and takes it into memory.
     fn commit(
         &mut self,
         track: &str,
@@ -797,7 +806,7 @@ impl<'s> OnlineBuilder<'s> {
                 ),
             ));
         }
-        self.next_seq += 1;
+        self.own.insert(frame.name.clone());
         for (l, &p) in links.iter().zip(&parallax) {
             self.edges.insert(l, p);
         }

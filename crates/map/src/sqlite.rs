@@ -1295,17 +1295,25 @@ impl MapStore for SqliteStore {
                 r.get(0)
             })
             .map_err(|e| sql_err(label, "cannot count the frames", e))?;
-        if let Some(want) = frame.expected_seq
-            && i64::try_from(want).ok() != Some(next_seq)
-        {
-            return Err(Error::new(
-                ErrorKind::Conflict,
-                format!(
-                    "map {label}: frame `{}` was decided after {want} frames, but the map holds \
-                     {next_seq} now (another writer recorded frames since)",
-                    frame.name
-                ),
-            ));
+        if let Some(after) = frame.expected_seq {
+            let changed: i64 = tx
+                .query_row(
+                    "SELECT count(*) FROM frames
+                     WHERE seq >= ?1 AND (added = 1 OR length(parallax) > 0)",
+                    [i64::try_from(after).unwrap_or(i64::MAX)],
+                    |r| r.get(0),
+                )
+                .map_err(|e| sql_err(label, "cannot count the frames", e))?;
+            if changed > 0 {
+                return Err(Error::new(
+                    ErrorKind::Conflict,
+                    format!(
+                        "map {label}: frame `{}` was decided after {after} frames; {changed} \
+                         frames since added nodes or links (another writer)",
+                        frame.name
+                    ),
+                ));
+            }
         }
         let next = Self::next_id(&tx, label)?;
         let (node, n_after) = match image {
