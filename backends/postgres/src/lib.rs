@@ -671,7 +671,11 @@ impl PostgresStore {
         if self.exclusive {
             return Ok(());
         }
-        self.lock_session(self.lock_key ^ 1, "another exclusive writer")?;
+        self.lock_session(
+            self.lock_key ^ 1,
+            false,
+            "another writer (an exclusive writer, or an online builder)",
+        )?;
         self.exclusive = true;
         Ok(())
     }
@@ -684,28 +688,46 @@ impl PostgresStore {
     /// different robots share the map (their frames are checked against each other by
     /// [`NewFrame::expected_seq`]).
     ///
-    /// Errors: `Busy` naming the holder when another store holds the track; `Io`.
+    /// The exclusive writer ([`lock_exclusive`](Self::lock_exclusive), a batch build) and the
+    /// tracks' writers exclude each other: a track's lock includes a shared hold of the
+    /// exclusive writer's.
+    ///
+    /// Errors: `Busy` naming the holder when another store holds the track or the map
+    /// exclusively; `Io`.
     pub fn lock_track(&mut self, track: &str) -> Result<()> {
         if self.tracks.iter().any(|t| t == track) {
             return Ok(());
         }
+        self.lock_session(self.lock_key ^ 1, true, "another exclusive writer")?;
         let key = self.lock_key ^ track_key(track);
         let who = if track.is_empty() {
             "another online builder (without a robot name)".to_string()
         } else {
             format!("another online builder of robot `{track}`")
         };
-        self.lock_session(key, &who)?;
+        if let Err(e) = self.lock_session(key, false, &who) {
+            let _ = self.client.get_mut().execute(
+                "SELECT pg_advisory_unlock_shared($1)",
+                &[&(self.lock_key ^ 1)],
+            );
+            return Err(e);
+        }
         self.tracks.push(track.to_string());
         Ok(())
     }
 
-    /// Takes the session-level advisory lock `key`, or fails with `Busy` naming `who` holds it.
-    fn lock_session(&mut self, key: i64, who: &str) -> Result<()> {
+    /// Takes the session-level advisory lock `key` (`shared` or exclusive), or fails with `Busy`
+    /// naming `who` holds it.
+    fn lock_session(&mut self, key: i64, shared: bool, who: &str) -> Result<()> {
         let label = self.location.label.clone();
         let client = self.client.get_mut();
+        let take = if shared {
+            "SELECT pg_try_advisory_lock_shared($1)"
+        } else {
+            "SELECT pg_try_advisory_lock($1)"
+        };
         let got: bool = client
-            .query_one("SELECT pg_try_advisory_lock($1)", &[&key])
+            .query_one(take, &[&key])
             .map_err(|e| pg_err(&label, "cannot take the writer lock", &e))?
             .get(0);
         if got {

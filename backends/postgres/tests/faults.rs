@@ -100,3 +100,58 @@ fn a_reader_waits_out_a_restart_and_a_stopped_server_is_an_io_error() {
     server.restart().unwrap();
     assert_eq!(reader.image_count().unwrap(), 3);
 }
+
+/// A transaction the server aborts with a serialization failure (SQLSTATE 40001, raised here by
+/// a trigger for the first attempts, as a conflict with another client of the database would)
+/// is run again: the image is stored once. One that keeps failing gives up with `Io` after
+/// `RETRIES` attempts and stores nothing.
+#[test]
+fn a_serialization_failure_is_retried() {
+    let Some(server) = server("serialize") else {
+        return;
+    };
+    let url = server.url("serialize");
+    let mut store = PostgresStore::create(&url).unwrap();
+    let schema = topomap_postgres::Location::parse(&url).unwrap().schema();
+    let base = url.split('?').next().unwrap();
+    let mut admin = ::postgres::Client::connect(base, ::postgres::NoTls).unwrap();
+    // A sequence is not rolled back with the aborted transaction: it counts the attempts.
+    admin
+        .batch_execute(&format!(
+            "CREATE SEQUENCE {schema}.attempts;
+             CREATE TABLE {schema}.inject (fail_first BIGINT NOT NULL);
+             INSERT INTO {schema}.inject VALUES (2);
+             CREATE FUNCTION {schema}.fail_first() RETURNS trigger LANGUAGE plpgsql AS $$
+             BEGIN
+                 IF nextval('{schema}.attempts') <= (SELECT fail_first FROM {schema}.inject) THEN
+                     RAISE EXCEPTION 'injected conflict' USING ERRCODE = 'serialization_failure';
+                 END IF;
+                 RETURN NEW;
+             END $$;
+             CREATE TRIGGER fail_first BEFORE INSERT ON {schema}.images
+                 FOR EACH ROW EXECUTE FUNCTION {schema}.fail_first();"
+        ))
+        .unwrap();
+    let f = topomap_conformance::map_store::features(16, 4);
+    let image = |name| topomap_postgres::NewImage {
+        name,
+        camera: "equirect",
+        width: 64,
+        height: 32,
+        features: &f,
+    };
+    assert_eq!(store.add_image(&image("i0"), &[]).unwrap(), 0);
+    assert_eq!(store.retries(), 2);
+    assert_eq!(store.image_count().unwrap(), 1);
+    // Always failing: gives up.
+    admin
+        .batch_execute(&format!(
+            "UPDATE {schema}.inject SET fail_first = 1000000;
+             ALTER SEQUENCE {schema}.attempts RESTART"
+        ))
+        .unwrap();
+    let err = store.add_image(&image("i1"), &[]).unwrap_err();
+    assert_eq!(err.kind(), topomap_traits::ErrorKind::Io, "{err}");
+    assert!(err.message().contains("gave up after 8 retries"), "{err}");
+    assert_eq!(store.image_count().unwrap(), 1);
+}

@@ -275,13 +275,13 @@ fn fleet_of_eight_robots_builds_one_map() {
     let routes: Vec<Vec<Extracted>> = (0..ROBOTS).map(route).collect();
     // Nothing lost, nothing duplicated, nothing reordered within a robot's route.
     assert_eq!(frames.len(), ROBOTS * FRAMES);
-    for r in 0..ROBOTS {
+    for (r, route) in routes.iter().enumerate() {
         let names: Vec<&str> = frames
             .iter()
             .filter(|f| f.track == track(r))
             .map(|f| f.name.as_str())
             .collect();
-        let want: Vec<&str> = routes[r].iter().map(|f| f.name.as_str()).collect();
+        let want: Vec<&str> = route.iter().map(|f| f.name.as_str()).collect();
         assert_eq!(names, want, "robot {r}'s frames");
     }
     // Nothing misattributed: an image holds the features of the frame of its name.

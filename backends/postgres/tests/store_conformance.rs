@@ -117,3 +117,62 @@ impl StoreSite for PgSite {
 }
 
 topomap_conformance::map_store_conformance!(postgres_store, new_store(), site = PgSite);
+
+/// A map of schema version 3 (before tracks): a reader reads it as it is, a writer migrates it
+/// (the frames keep their decisions, with the track `""`) and can add frames of a track.
+#[test]
+fn a_version_3_map_is_read_as_it_is_and_migrated_by_a_writer() {
+    if PgSite::available().is_err() {
+        return;
+    }
+    use topomap_postgres::{NewFrame, NewImage};
+    let url = fresh_url();
+    let f = topomap_conformance::map_store::features(12, 3);
+    let frame = |name, track| NewFrame {
+        name,
+        node: 0,
+        camera: "equirect",
+        width: 64,
+        height: 32,
+        features: None,
+        parallax: &[],
+        track,
+        expected_seq: None,
+    };
+    let image = |name| NewImage {
+        name,
+        camera: "equirect",
+        width: 64,
+        height: 32,
+        features: &f,
+    };
+    let mut store = PostgresStore::create(&url).unwrap();
+    store
+        .add_frame(&frame("f0", ""), Some(&image("f0")), &[])
+        .unwrap();
+    drop(store);
+    let (mut c, schema) = raw(&url).unwrap();
+    c.batch_execute(&format!(
+        "DROP INDEX {schema}.frames_track; ALTER TABLE {schema}.frames DROP COLUMN track;
+         UPDATE {schema}.marker SET schema_version = 3"
+    ))
+    .unwrap();
+    let reader = PostgresStore::open_read_only(&url).unwrap();
+    assert_eq!(reader.schema_version().unwrap(), 3);
+    let old = reader.frames().unwrap();
+    assert_eq!((old.len(), old[0].track.as_str()), (1, ""));
+    drop(reader);
+    let mut writer = PostgresStore::open(&url).unwrap();
+    assert_eq!(writer.schema_version().unwrap(), SCHEMA_VERSION);
+    assert_eq!(writer.frames().unwrap(), old);
+    writer
+        .add_frame(&frame("f1", "robot"), Some(&image("f1")), &[])
+        .unwrap();
+    let tracks: Vec<String> = writer
+        .frames()
+        .unwrap()
+        .into_iter()
+        .map(|f| f.track)
+        .collect();
+    assert_eq!(tracks, ["", "robot"]);
+}

@@ -180,6 +180,188 @@ fn two_online_builds_on_one_server_map_exclude_each_other_and_a_rerun_changes_no
 }
 
 #[test]
+fn two_robots_build_one_server_map_at_once_and_use_each_others_nodes() {
+    let Some(server) = server() else {
+        return;
+    };
+    let tmp = TempDir::new("server-robots");
+    let world = office();
+    // Robot a drives the corridor east, robot b west a little to the north of it.
+    let routes: Vec<(&str, Vec<(String, Pose2)>)> = vec![
+        (
+            "a",
+            (0..9)
+                .map(|i| {
+                    (
+                        format!("a{i:03}.png"),
+                        Pose2::new(0.8 + 0.8 * i as f64, 1.0, 0.0),
+                    )
+                })
+                .collect(),
+        ),
+        (
+            "b",
+            (0..9)
+                .map(|i| {
+                    let x = 7.3 - 0.8 * i as f64;
+                    (
+                        format!("b{i:03}.png"),
+                        Pose2::new(x, 1.2, std::f64::consts::PI),
+                    )
+                })
+                .collect(),
+        ),
+    ];
+    for (robot, poses) in &routes {
+        render_all(&world, poses, &tmp.path().join(robot));
+    }
+    let url = server.url("two_robots");
+    let args = |robot: &str| -> Vec<String> {
+        let mut v = build_args(&tmp.path().join(robot), std::path::Path::new(&url), true);
+        v.extend(["--robot".into(), robot.into(), "--json".into()]);
+        v
+    };
+    let last_json = |out: &std::process::Output| -> serde_json::Value {
+        let text = String::from_utf8_lossy(&out.stdout);
+        serde_json::from_str(text.lines().last().unwrap_or("")).unwrap()
+    };
+    // Both robots at once.
+    let children: Vec<_> = routes
+        .iter()
+        .map(|(robot, _)| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_topomap"))
+                .args(args(robot))
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let summaries: Vec<serde_json::Value> = children
+        .into_iter()
+        .map(|c| {
+            let out = c.wait_with_output().unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            last_json(&out)
+        })
+        .collect();
+    // Every frame once, in its robot's order, under its robot.
+    let map = PostgresStore::open_read_only(&url).unwrap();
+    let frames = map.frames().unwrap();
+    assert_eq!(frames.len(), 18);
+    for (k, (robot, poses)) in routes.iter().enumerate() {
+        let names: Vec<&str> = frames
+            .iter()
+            .filter(|f| f.track == *robot)
+            .map(|f| f.name.as_str())
+            .collect();
+        let want: Vec<&str> = poses.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, want, "robot {robot}'s frames");
+        assert_eq!(summaries[k]["robot"], *robot);
+    }
+    // They used each other's nodes: a link between the nodes of the two robots, or a frame of
+    // one matched to a node of the other; and at least the later one followed the other's nodes.
+    let owner: std::collections::HashMap<u32, &str> = frames
+        .iter()
+        .filter(|f| f.added)
+        .map(|f| (f.node, f.track.as_str()))
+        .collect();
+    let edges = map.edges().unwrap();
+    let across_links = edges.iter().filter(|e| owner[&e.a] != owner[&e.b]).count();
+    let across_matches = frames
+        .iter()
+        .filter(|f| !f.added && owner[&f.node] != f.track)
+        .count();
+    eprintln!(
+        "two robots: {} nodes, {} edges ({across_links} between the robots), \
+         {across_matches} frames matched the other robot's node; followed {} / {}",
+        owner.len(),
+        edges.len(),
+        summaries[0]["followed"],
+        summaries[1]["followed"]
+    );
+    assert!(across_links > 0 && across_matches > 0);
+    assert!(
+        summaries
+            .iter()
+            .any(|v| v["followed"].as_u64().unwrap() > 0)
+    );
+    // A rerun of both changes nothing (every frame is in the map).
+    let before = (records(&map), frames.clone());
+    for (robot, _) in &routes {
+        let out = topomap(&strs(&args(robot)));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!((records(&map), map.frames().unwrap()), before);
+    // A second build of robot a while another holds its track is refused, naming the robot;
+    // robot b goes on meanwhile.
+    let mut holder = PostgresStore::open(&url).unwrap();
+    holder.lock_track("a").unwrap();
+    let out = topomap(&strs(&args("a")));
+    assert_eq!(out.status.code(), Some(1));
+    let v = last_json(&out);
+    assert_eq!(v["error"]["kind"], "busy", "{v}");
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("robot `a`"),
+        "{v}"
+    );
+    let out = topomap(&strs(&args("b")));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    drop(holder);
+}
+
+#[test]
+fn a_failed_build_leaves_no_map_on_the_server() {
+    let Some(server) = server() else {
+        return;
+    };
+    let tmp = TempDir::new("server-failed");
+    let dir = tmp.path().join("one");
+    render_all(&office(), &survey_poses()[..1], &dir);
+    // A batch map needs two images: the map this build created is removed again.
+    let url = server.url("too_few");
+    let out = topomap(&strs(&build_args(&dir, std::path::Path::new(&url), false)));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // A size limit is for files: refused before anything is made on the server.
+    let sized = server.url("sized");
+    for online in [false, true] {
+        let mut args = build_args(&dir, std::path::Path::new(&sized), online);
+        args.extend(["--max-map-size".into(), "10M".into()]);
+        let out = topomap(&strs(&args));
+        assert_eq!(out.status.code(), Some(1));
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("--max-map-size limits a map file"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        PostgresStore::list_maps(&url).unwrap(),
+        Vec::<String>::new()
+    );
+}
+
+#[test]
 fn copy_moves_maps_between_a_file_and_a_server_record_for_record() {
     let Some(server) = server() else {
         return;

@@ -37,8 +37,9 @@ pub struct BuildArgs {
     pub camera: String,
     /// The map: a file (SQLite), or a map on a PostgreSQL server
     /// (`postgresql://user@host/db?map=NAME`, created when missing). A batch build needs a new (or
-    /// empty) map; `--online` creates one or continues an online map. A build is the map's only
-    /// builder while it runs (another is refused as busy).
+    /// empty) map; `--online` creates one or continues an online map. A batch build is the map's
+    /// only builder while it runs (another is refused as busy); online builds of different
+    /// `--robot`s add to one server map at once.
     #[arg(long)]
     pub map: PathBuf,
     /// Geometric verifier; `auto` picks five-point for a pinhole camera and planar for panoramas
@@ -90,6 +91,13 @@ pub struct BuildArgs {
         allow_negative_numbers = true
     )]
     pub match_similarity: Option<f64>,
+    /// With `--online`: the robot (camera, session) whose frames these are — the map's track
+    /// for them. On a server map, online builds of different robots run at once: each follows
+    /// the nodes the others add, matches and links to them (loop closures between robots), and
+    /// continues its own sequence; a second build of the same robot is refused as busy. A build
+    /// continued later goes on from its robot's last frame [default: none, one robot].
+    #[arg(long, value_name = "NAME", requires = "online")]
+    pub robot: Option<String>,
     /// Seed of every random choice (vocabulary, verification) [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
@@ -243,6 +251,14 @@ pub fn run(args: &BuildArgs, ctx: &Ctx) -> Result<Value> {
             format!("no image files in {}", args.images.display()),
         ));
     }
+    if is_server(&args.map) && args.max_map_size.is_some() {
+        // Before anything is created on the server.
+        let name = map_name(&args.map);
+        return Err(Error::invalid(format!(
+            "--max-map-size limits a map file; {name} is on a server (use the server's quotas)"
+        ))
+        .with_input(name));
+    }
     let progress = Progress::new(ctx.quiet);
     if args.online {
         run_online(args, ctx, &config, &pipeline, &paths, &progress)
@@ -265,7 +281,7 @@ fn run_batch(
     // before any work (and before creating a file).
     let mut server = None;
     if is_server(&args.map) {
-        let (store, created) = open_server(&args.map, &map_name)?;
+        let (store, created) = open_server(&args.map, &map_name, None)?;
         let n = store.image_count()?;
         if n > 0 {
             return Err(Error::new(
@@ -306,6 +322,11 @@ fn run_batch(
     let (extracted, mut skipped) = extract_images(paths, &config.camera, pipeline, progress);
     report_skipped(ctx, &skipped);
     if extracted.len() < 2 {
+        if let Some((s, true)) = server {
+            // The map this run created holds nothing: do not leave it behind.
+            drop(s);
+            let _ = PostgresStore::drop_map(args.map.to_str().unwrap_or_default());
+        }
         return Err(Error::new(
             ErrorKind::TooFewSamples,
             format!(
@@ -391,7 +412,8 @@ fn run_online(
     let map_name = map_name(&args.map);
     let t = Instant::now();
     let mut writer = if is_server(&args.map) {
-        Writer::Server(Box::new(open_server(&args.map, &map_name)?.0))
+        let track = args.robot.as_deref().unwrap_or("");
+        Writer::Server(Box::new(open_server(&args.map, &map_name, Some(track))?.0))
     } else {
         check_map_path(&args.map)?;
         Writer::File(
@@ -444,7 +466,8 @@ fn run_online(
     report_skipped(ctx, &first_skipped);
     skipped.append(&mut first_skipped);
     let training: Vec<&FeatureSet> = first.iter().map(|e| &e.features).collect();
-    let mut builder = OnlineBuilder::new(store, config, &training)
+    let track = args.robot.as_deref().unwrap_or("");
+    let mut builder = OnlineBuilder::with_track(store, config, &training, track)
         .map_err(|e| context(e, &format!("map {map_name}"), &map_name))?;
     let mut frames = Vec::new();
     for frame in &first {
@@ -461,12 +484,18 @@ fn run_online(
         }
     }
     let pairs_verified = builder.pairs_verified();
+    let (followed, conflicts) = (builder.followed(), builder.conflicts());
     drop(builder);
     let images = store.image_count()?;
     let edges = store.edges()?.len();
     let seconds = t.elapsed().as_secs_f64();
+    let others = if followed > 0 {
+        format!(", {followed} nodes from other robots")
+    } else {
+        String::new()
+    };
     ctx.say(format!(
-        "built {map_name} online: {images} images, {edges} edges, {pairs_verified} pairs verified, {} skipped, {seconds:.1} s",
+        "built {map_name} online: {images} images, {edges} edges, {pairs_verified} pairs verified{others}, {} skipped, {seconds:.1} s",
         skipped.len()
     ));
     Ok(json!({
@@ -477,6 +506,9 @@ fn run_online(
         "skipped": skipped,
         "map": map_name,
         "online": true,
+        "robot": args.robot,
+        "followed": followed,
+        "conflicts": conflicts,
         "frames": frames,
     }))
 }

@@ -101,11 +101,19 @@ pub fn open_write(path: &Path) -> Result<Box<dyn MapStore>> {
 
 /// Opens (or creates) the map at a `postgresql://` URL as its exclusive builder (the map's
 /// exclusive-writer lock); returns whether this run created it. Errors name the map.
-pub fn open_server(map: &Path, map_name: &str) -> Result<(topomap_postgres::PostgresStore, bool)> {
+pub fn open_server(
+    map: &Path,
+    map_name: &str,
+    track: Option<&str>,
+) -> Result<(topomap_postgres::PostgresStore, bool)> {
     let ctx = |e| context(e, &format!("map {map_name}"), map_name);
     let (mut store, created) =
         topomap_postgres::PostgresStore::open_or_create(url_of(map)).map_err(ctx)?;
-    store.lock_exclusive().map_err(ctx)?;
+    match track {
+        None => store.lock_exclusive(),
+        Some(t) => store.lock_track(t),
+    }
+    .map_err(ctx)?;
     Ok((store, created))
 }
 

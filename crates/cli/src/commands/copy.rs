@@ -36,7 +36,7 @@ pub fn run(args: &CopyArgs, ctx: &Ctx) -> Result<Value> {
     let t = std::time::Instant::now();
     let summary = if is_server(&args.to) {
         let url = args.to.to_str().unwrap_or_default();
-        let (mut to, created) = open_server(&args.to, &to_name)?;
+        let (mut to, created) = open_server(&args.to, &to_name, None)?;
         let r = copy_map(&*from, &mut to);
         if r.is_err() && created {
             drop(to);
