@@ -632,6 +632,8 @@ pub trait StoreSite: Sync + Sized {
     fn open_shared(&self) -> topomap_traits::Result<Box<dyn MapStore>>;
     /// A reader of the map.
     fn open_reader(&self) -> topomap_traits::Result<Box<dyn MapStore>>;
+    /// A reader of the map as one snapshot (its reads see the map as it was when it was opened).
+    fn open_snapshot(&self) -> topomap_traits::Result<Box<dyn MapStore>>;
     /// Damages the stored features of image `id` behind the store's back (one byte changed).
     fn damage_features(&self, id: NodeId) -> topomap_traits::Result<()>;
     /// Marks the map as written by a newer schema than this build knows.
@@ -840,6 +842,44 @@ pub fn readers_see_whole_writes<S: StoreSite>(site: &S, n: usize) -> Result<(), 
         return Err(format!("the reader read only {reads} times"));
     }
     check_writers_map(&*reader, &[n])
+}
+
+/// Snapshots stand still: a snapshot reader opened after `n` images reads exactly those images,
+/// edges and features while a writer stores `n` more; a new reader sees them all. Errors: a
+/// message.
+pub fn snapshots_stand_still<S: StoreSite>(site: &S, n: usize) -> Result<(), String> {
+    let e = ctx;
+    let mut writer = site.create().map_err(e("create"))?;
+    let ids = write_images(&mut *writer, 0, 0, n, None, |_, _| ())?;
+    let snapshot = site.open_snapshot().map_err(e("open_snapshot"))?;
+    let seen = |s: &dyn MapStore| -> Result<_, String> {
+        Ok((
+            s.image_count().map_err(e("image_count"))?,
+            s.images().map_err(e("images"))?,
+            s.edges().map_err(e("edges"))?,
+        ))
+    };
+    let before = seen(&*snapshot)?;
+    write_images(&mut *writer, 0, n, 2 * n, ids.last().copied(), |_, _| ())?;
+    if seen(&*snapshot)? != before {
+        return Err("a snapshot reader saw images stored after it was opened".into());
+    }
+    if before.0 != n {
+        return Err(format!(
+            "the snapshot holds {} images, expected {n}",
+            before.0
+        ));
+    }
+    if let Err(err) = snapshot.features(n as NodeId - 1) {
+        return Err(format!(
+            "the snapshot cannot read its own images' features: {err}"
+        ));
+    }
+    if snapshot.features(n as NodeId).is_ok() {
+        return Err("the snapshot reads the features of an image stored after it".into());
+    }
+    let fresh = site.open_reader().map_err(e("open_reader"))?;
+    check_writers_map(&*fresh, &[2 * n])
 }
 
 /// Environment variable that turns the suite's helper test into a writer process (its value: the
@@ -1091,6 +1131,11 @@ macro_rules! map_store_conformance {
         #[test]
         fn readers_see_whole_writes() {
             on_site(|s| $crate::map_store::readers_see_whole_writes(s, 60));
+        }
+
+        #[test]
+        fn snapshots_stand_still() {
+            on_site(|s| $crate::map_store::snapshots_stand_still(s, 12));
         }
 
         #[test]

@@ -369,6 +369,8 @@ pub struct PostgresStore {
     /// A read reconnected: the session locks (exclusive writer, tracks) are to be taken again
     /// before the next write.
     relock: std::cell::Cell<bool>,
+    /// Whether the session holds a snapshot transaction ([`PostgresStore::open_snapshot`]).
+    snapshot: std::cell::Cell<bool>,
     /// The advisory-lock key of the map (from its schema name).
     lock_key: i64,
 }
@@ -463,6 +465,26 @@ impl PostgresStore {
         Self::with_client(location, client, true)
     }
 
+    /// Opens the map at `url` for reading only, as one **snapshot**: every read of this store sees
+    /// the map as it was when it was opened (one `REPEATABLE READ READ ONLY` transaction, held
+    /// until the store is dropped), while writers go on. For a reader whose reads must agree
+    /// (loading a whole map while robots add frames). A snapshot cannot survive a lost
+    /// connection: reads then fail with `Io` (open the map again).
+    ///
+    /// Errors: as [`open`](Self::open).
+    pub fn open_snapshot(url: &str) -> Result<PostgresStore> {
+        let location = Location::parse(url)?;
+        let client = location.connect()?;
+        let store = Self::with_client(location, client, true)?;
+        store
+            .client
+            .borrow_mut()
+            .batch_execute("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
+            .map_err(|e| pg_err(&store.location.label, "cannot begin a snapshot", &e))?;
+        store.snapshot.set(true);
+        Ok(store)
+    }
+
     /// Opens the map at `url`, creating it when it does not exist; returns the store and whether
     /// this call created the map. Errors: as [`open`](Self::open) and [`create`](Self::create).
     pub fn open_or_create(url: &str) -> Result<(PostgresStore, bool)> {
@@ -511,6 +533,7 @@ impl PostgresStore {
             tracks: Vec::new(),
             version: std::cell::Cell::new(0),
             relock: std::cell::Cell::new(false),
+            snapshot: std::cell::Cell::new(false),
         };
         store.prepare_session()?;
         let version = store.check_marker()?;
@@ -831,6 +854,14 @@ impl PostgresStore {
             };
             match outcome {
                 Ok(v) => return Ok(v),
+                // A new connection would read a newer map: not the snapshot this store promised.
+                Err(e) if self.snapshot.get() => {
+                    return Err(pg_err(
+                        label,
+                        &format!("{what} (the snapshot was lost; open the map again)"),
+                        &e,
+                    ));
+                }
                 Err(e) if retryable(&e) && attempt < RETRIES => {
                     attempt += 1;
                     self.retries.set(self.retries.get() + 1);

@@ -191,6 +191,23 @@ fn output(mut child: Child) -> (bool, String) {
     (status.success(), format!("{out}{err}"))
 }
 
+/// A reader beside the robots: loads the whole map from one snapshot and checks that its parts
+/// agree (every edge between loaded images — `Map::load` checks it —, one image per added
+/// frame). Returns the images loaded, `None` while the map is not there or the server is away.
+fn load_snapshot(url: &str) -> Option<usize> {
+    let store = PostgresStore::open_snapshot(url).ok()?;
+    match topomap_map::Map::load(&store) {
+        Ok(map) => {
+            let frames = store.frames().unwrap();
+            let added = frames.iter().filter(|f| f.added).count();
+            assert_eq!(map.len(), added, "a snapshot's images and frames disagree");
+            Some(map.len())
+        }
+        Err(e) if e.kind() == ErrorKind::Io => None,
+        Err(e) => panic!("a reader could not load the map while robots wrote it: {e}"),
+    }
+}
+
 /// Frames recorded per track, as a reader sees them (empty while the map does not exist yet or
 /// the server is away).
 fn frames_per_track(url: &str) -> HashMap<String, usize> {
@@ -222,6 +239,8 @@ fn fleet_of_eight_robots_builds_one_map() {
     let mut killed: Vec<(usize, usize)> = Vec::new();
     let mut restarted_at = None;
     let mut logs = Vec::new();
+    let mut loads = Vec::new();
+    let mut last_load = Instant::now();
     // Kill two robots once they have 40 frames each, restart the server at 700 frames in all.
     while killed.len() < KILLED.len() || restarted_at.is_none() {
         assert!(
@@ -241,6 +260,14 @@ fn fleet_of_eight_robots_builds_one_map() {
                 children[r] = Some(spawn_robot(&url, r));
             }
         }
+        // (Once the map is set up: its config and vocabulary are stored by the first frames.)
+        if last_load.elapsed() > Duration::from_millis(500)
+            && counts.values().sum::<usize>() >= 50
+            && let Some(n) = load_snapshot(&url)
+        {
+            loads.push(n);
+            last_load = Instant::now();
+        }
         let total: usize = counts.values().sum();
         if restarted_at.is_none() && total >= 700 {
             server.restart().unwrap();
@@ -253,6 +280,15 @@ fn fleet_of_eight_robots_builds_one_map() {
         logs.push(log);
     }
     let fleet_seconds = started.elapsed().as_secs_f64();
+    eprintln!(
+        "a reader loaded the map {} times while the robots wrote: {loads:?} images",
+        loads.len()
+    );
+    assert!(
+        loads.len() >= 2,
+        "the reader loaded the map only {} times",
+        loads.len()
+    );
     let stats: Vec<&str> = logs
         .iter()
         .flat_map(|l| l.lines())

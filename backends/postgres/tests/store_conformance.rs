@@ -74,6 +74,9 @@ impl StoreSite for PgSite {
     fn open_reader(&self) -> Result<Box<dyn MapStore>> {
         Ok(Box::new(PostgresStore::open_read_only(&self.url)?))
     }
+    fn open_snapshot(&self) -> Result<Box<dyn MapStore>> {
+        Ok(Box::new(PostgresStore::open_snapshot(&self.url)?))
+    }
     fn damage_features(&self, id: NodeId) -> Result<()> {
         let (mut c, schema) = raw(&self.url)?;
         let row = c

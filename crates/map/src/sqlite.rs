@@ -389,6 +389,23 @@ impl SqliteStore {
         Self::open_with(path, Mode::ReadOnly)
     }
 
+    /// Opens an existing map read-only as one **snapshot**: every read of this store sees the map
+    /// as it was when it was opened (one read transaction, held until the store is dropped),
+    /// while writers go on in other connections. For a reader that makes several reads that must
+    /// agree (loading a [`Map`](crate::Map) while robots add frames). Keep it short-lived: the
+    /// file's write-ahead log cannot be checkpointed past an open snapshot.
+    ///
+    /// Errors: as [`open_read_only`](Self::open_read_only).
+    pub fn open_snapshot(path: &Path) -> Result<SqliteStore> {
+        let store = Self::open_with(path, Mode::ReadOnly)?;
+        // The snapshot starts at the first read inside the transaction.
+        store
+            .conn
+            .execute_batch("BEGIN DEFERRED; SELECT count(*) FROM sqlite_master;")
+            .map_err(|e| sql_err(&store.label, "cannot begin a snapshot", e))?;
+        Ok(store)
+    }
+
     /// Opens the map at `path`, creating it when the file does not exist.
     ///
     /// Errors: as [`open`](Self::open) and [`create`](Self::create).

@@ -70,6 +70,9 @@ impl StoreSite for SqliteSite {
     fn open_reader(&self) -> Result<Box<dyn MapStore>> {
         Ok(Box::new(SqliteStore::open_read_only(&self.path)?))
     }
+    fn open_snapshot(&self) -> Result<Box<dyn MapStore>> {
+        Ok(Box::new(SqliteStore::open_snapshot(&self.path)?))
+    }
     fn damage_features(&self, id: NodeId) -> Result<()> {
         let conn = raw(&self.path)?;
         let mut blob: Vec<u8> = conn

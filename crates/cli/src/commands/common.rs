@@ -65,18 +65,19 @@ fn url_of(map: &Path) -> &str {
     map.to_str().unwrap_or_default()
 }
 
-/// Opens the map at `path` (a file or a `postgresql://` URL) for reading. Errors name the map
-/// (missing, not a map, newer schema, server unreachable).
+/// Opens the map at `path` (a file or a `postgresql://` URL) for reading, as one snapshot (a
+/// command's reads agree while builders write). Errors name the map (missing, not a map, newer
+/// schema, server unreachable).
 pub fn open_read(path: &Path) -> Result<Box<dyn MapStore>> {
     let name = map_name(path);
     let ctx = |e| context(e, &format!("map {name}"), &name);
     if is_server(path) {
         return Ok(Box::new(
-            topomap_postgres::PostgresStore::open_read_only(url_of(path)).map_err(ctx)?,
+            topomap_postgres::PostgresStore::open_snapshot(url_of(path)).map_err(ctx)?,
         ));
     }
     check_exists(path)?;
-    Ok(Box::new(SqliteStore::open_read_only(path).map_err(ctx)?))
+    Ok(Box::new(SqliteStore::open_snapshot(path).map_err(ctx)?))
 }
 
 /// The map of `store` (read from `path`) loaded for queries; errors name the map.
