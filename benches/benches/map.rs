@@ -9,7 +9,10 @@
 //! view and `evaluate::loo_cds` over all 80 images. The store group runs again as
 //! `store_postgres` on a throwaway PostgreSQL server (Unix socket, fsync on, asynchronous commit:
 //! the guarantee of SQLite's WAL with `synchronous=NORMAL`) when the machine
-//! has the server binaries. Run:
+//! has the server binaries. `localize_10k`: what `topomap localize` does on a map of 10 000
+//! images (200 features each, a vocabulary tree, a chain of links) — open a snapshot, load the
+//! map, localize one view — from an SQLite file and from the same map copied onto the server.
+//! Run:
 //! `cargo bench -p topomap-benches --bench map`.
 
 #![allow(clippy::expect_used)] // bench setup: failing loudly is intended
@@ -238,9 +241,81 @@ fn map_benches(c: &mut Criterion) {
     g.finish();
 }
 
+/// `topomap localize` on a 10 000-image map, from a file and from a server (see the crate docs).
+fn localize_10k_benches(c: &mut Criterion) {
+    const N: usize = 10_000;
+    let config = BuildConfig {
+        camera: "cylindrical:f=162.97466172610083".into(),
+        seed: 1,
+        ..BuildConfig::default()
+    };
+    let sets: Vec<FeatureSet> = (0..N).map(|i| features(200, 7_000 + i as u64)).collect();
+    let names: Vec<String> = (0..N).map(|i| format!("{i:05}.png")).collect();
+    let images: Vec<NewImage<'_>> = names.iter().zip(&sets).map(|(n, f)| image(n, f)).collect();
+    let edges: Vec<EdgeRecord> = (0..N as u32 - 1).map(|i| edge(i, i + 1)).collect();
+    let path = temp("localize10k", 0);
+    {
+        let mut store = SqliteStore::create(&path).expect("create");
+        store
+            .add_map(
+                &images,
+                &edges,
+                &[(topomap_map::config::CONFIG_KEY, &config.to_json())],
+            )
+            .expect("add_map");
+        let training: Vec<&FeatureSet> = sets.iter().take(200).collect();
+        topomap_map::index::prepare_index(&config, &training, &mut store).expect("index");
+        store.close().expect("close");
+    }
+    let query = &sets[N / 2];
+    let run = |store: &dyn MapStore| {
+        let map = Map::load(store).expect("load");
+        localize(
+            &map,
+            query,
+            map.cameras[0].as_dyn(),
+            None,
+            None,
+            None,
+            &LocalizeParams::default(),
+        )
+        .expect("localize")
+        .node
+    };
+    let mut g = c.benchmark_group("localize_10k");
+    g.sample_size(10);
+    g.bench_function("sqlite", |b| {
+        b.iter(|| run(&SqliteStore::open_snapshot(&path).expect("open")))
+    });
+    match TempServer::start_with("bench10k", "-c synchronous_commit=off") {
+        Ok(Some(server)) => {
+            let url = server.url("m10k");
+            let from = SqliteStore::open_read_only(&path).expect("open");
+            let mut to = PostgresStore::create(&url).expect("create");
+            topomap_map::copy::copy_map(&from, &mut to).expect("copy");
+            drop(to);
+            assert_eq!(
+                run(&PostgresStore::open_snapshot(&url).expect("open")),
+                run(&from),
+                "the server's map localizes as the file's"
+            );
+            g.bench_function("postgres", |b| {
+                b.iter(|| run(&PostgresStore::open_snapshot(&url).expect("open")))
+            });
+        }
+        Ok(None) => eprintln!("localize_10k postgres skipped: {MISSING}"),
+        Err(e) => eprintln!("localize_10k postgres skipped: {e}"),
+    }
+    g.finish();
+    for s in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{s}", path.display()));
+    }
+}
+
 fn main() {
     let mut c = Criterion::default().configure_from_args();
     store_benches(&mut c);
     map_benches(&mut c);
+    localize_10k_benches(&mut c);
     c.final_summary();
 }

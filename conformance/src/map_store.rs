@@ -157,6 +157,26 @@ pub fn round_trip(store: &mut dyn MapStore) -> Result<(), String> {
             ));
         }
     }
+    // Many at once, in the order asked (repeats included); an unknown id is NotFound.
+    let many = store.features_of(&[3, 0, 3]).map_err(e("features_of"))?;
+    let want_many = [&sets[3], &sets[0], &sets[3]];
+    if many.len() != 3
+        || many
+            .iter()
+            .zip(want_many)
+            .any(|(g, w)| g.descriptors() != w.descriptors() || g.keypoints() != w.keypoints())
+    {
+        return Err("features_of(&[3, 0, 3]) does not give those images' features in order".into());
+    }
+    match store.features_of(&[1, 9]) {
+        Err(err) if err.kind() == ErrorKind::NotFound => {}
+        other => {
+            return Err(format!(
+                "features_of an unknown id gave {:?}, not NotFound",
+                other.map(|v| v.len())
+            ));
+        }
+    }
     let by_name = store.image_by_name("c.png").map_err(e("image_by_name"))?;
     if by_name.as_ref().map(|r| r.id) != Some(2) {
         return Err(format!("image_by_name(c.png) gave {by_name:?}"));

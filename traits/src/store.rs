@@ -252,6 +252,12 @@ pub trait MapStore: Send {
     fn image_by_name(&self, name: &str) -> Result<Option<ImageRecord>>;
     /// The features of image `id`.
     fn features(&self, id: NodeId) -> Result<FeatureSet>;
+    /// The features of the images `ids`, in that order (loading a whole map). The default calls
+    /// [`features`](MapStore::features) for each; a server store reads them in a few round
+    /// trips. Errors: as [`features`](MapStore::features).
+    fn features_of(&self, ids: &[NodeId]) -> Result<Vec<FeatureSet>> {
+        ids.iter().map(|&id| self.features(id)).collect()
+    }
     /// All edges, sorted by `(a, b)`.
     fn edges(&self) -> Result<Vec<EdgeRecord>>;
     /// The images from id `first` on, by id (what other writers added since). The default

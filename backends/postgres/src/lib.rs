@@ -1510,6 +1510,33 @@ impl MapStore for PostgresStore {
         }
     }
 
+    fn features_of(&self, ids: &[NodeId]) -> Result<Vec<FeatureSet>> {
+        let label = &self.location.label;
+        let mut out = Vec::with_capacity(ids.len());
+        // A few hundred images per round trip (a bounded result in memory).
+        for chunk in ids.chunks(256) {
+            let want: Vec<i64> = chunk.iter().map(|&i| i64::from(i)).collect();
+            let rows = self.read("read features", |c| {
+                c.query(
+                    "SELECT id, features FROM images WHERE id = ANY($1)",
+                    &[&want],
+                )
+            })?;
+            let by_id: std::collections::HashMap<i64, &[u8]> =
+                rows.iter().map(|r| (r.get(0), r.get(1))).collect();
+            for &id in chunk {
+                let Some(&bytes) = by_id.get(&i64::from(id)) else {
+                    return Err(Error::new(
+                        ErrorKind::NotFound,
+                        format!("map {label}: no image {id}"),
+                    ));
+                };
+                out.push(decode_features(label, &format!("image {id}"), bytes)?);
+            }
+        }
+        Ok(out)
+    }
+
     fn edges(&self) -> Result<Vec<EdgeRecord>> {
         let label = &self.location.label;
         let rows = self.read("read the edges", |c| {

@@ -87,10 +87,8 @@ impl Map {
                 im.id
             )));
         }
-        let mut features = Vec::with_capacity(images.len());
-        for im in &images {
-            features.push(store.features(im.id)?);
-        }
+        let ids: Vec<NodeId> = images.iter().map(|im| im.id).collect();
+        let features = store.features_of(&ids)?;
         let cameras = cameras_of(&images)?;
         let edges = store.edges()?;
         let n = images.len() as u32;

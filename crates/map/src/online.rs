@@ -359,9 +359,7 @@ impl<'s> OnlineBuilder<'s> {
             } else if old {
                 features.iter().collect()
             } else {
-                loaded = (0..count as NodeId)
-                    .map(|id| store.features(id))
-                    .collect::<Result<_>>()?;
+                loaded = store.features_of(&(0..count as NodeId).collect::<Vec<_>>())?;
                 loaded.iter().collect()
             };
             prepare_index(&config, &train, store)?
@@ -442,6 +440,8 @@ impl<'s> OnlineBuilder<'s> {
         } else {
             Vec::new()
         };
+        let ids: Vec<NodeId> = frames.iter().filter(|f| f.added).map(|f| f.node).collect();
+        let mut feature_sets = self.store.features_of(&ids)?.into_iter();
         let mut records = records.into_iter();
         for f in frames.iter().filter(|f| f.added) {
             let expected = self.features.len() as NodeId;
@@ -462,7 +462,12 @@ impl<'s> OnlineBuilder<'s> {
                     format!("frame {} `{}` added image `{}`", f.seq, f.name, im.name),
                 ));
             }
-            let feats = self.store.features(im.id)?;
+            let Some(feats) = feature_sets.next() else {
+                return Err(Error::new(
+                    ErrorKind::CorruptData,
+                    format!("the features of image {} are missing", im.id),
+                ));
+            };
             let camera = camera_for(&im.camera, im.width, im.height)?;
             self.index.insert(u64::from(im.id), &feats)?;
             self.features.push(feats);
