@@ -126,6 +126,45 @@ fn store_group(c: &mut Criterion, group: &str, fresh: &mut dyn FnMut() -> Box<dy
         })
     });
     drop(store);
+    // The store's part of an online builder's added frame on a shared map: follow the frames
+    // recorded since (none here), then the frame, its image and its link, checked against them.
+    let mut store = fresh();
+    let mut seq = 0u64;
+    let mut prev: Option<u32> = None;
+    g.bench_function("online_frame_followed_and_checked", |b| {
+        b.iter(|| {
+            let since = store.frames_from(seq).expect("frames_from");
+            seq += since.len() as u64;
+            let name = format!("g{seq}.png");
+            let links: Vec<EdgeRecord> = prev
+                .map(|p| EdgeRecord {
+                    b: NEW_NODE,
+                    ..edge(p, p + 1)
+                })
+                .into_iter()
+                .collect();
+            let parallax: Vec<(u32, u32, f64)> =
+                prev.map(|p| (p, p + 1, 3.0)).into_iter().collect();
+            let frame = topomap_map::NewFrame {
+                name: &name,
+                node: 0,
+                camera: "cylindrical:f=163",
+                width: 1024,
+                height: 256,
+                features: None,
+                parallax: &parallax,
+                track: "robot",
+                expected_seq: Some(seq),
+            };
+            prev = Some(
+                store
+                    .add_frame(&frame, Some(&image(&name, &f)), &links)
+                    .expect("add_frame"),
+            );
+            // The next sync reads this frame back, as the builder's does.
+        })
+    });
+    drop(store);
     let edges: Vec<EdgeRecord> = (0..250u32)
         .flat_map(|a| (a + 1..a + 41).map(move |b| edge(a, b)))
         .collect();
