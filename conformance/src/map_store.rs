@@ -19,7 +19,8 @@ use nalgebra::{Rotation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use topomap_traits::store::{
-    EdgeKind, EdgeRecord, MapStore, NEW_NODE, Named, NewFrame, NewImage, NodeId,
+    EdgeKind, EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, Named, NewFrame, NewImage,
+    NodeId,
 };
 use topomap_traits::{ErrorKind, FeatureSet, HasErrorKind, Keypoint, Outcome, RelativePose, Sift};
 
@@ -324,6 +325,18 @@ pub fn frames_keep_their_decisions(store: &mut dyn MapStore) -> Result<(), Strin
     Ok(())
 }
 
+/// What a failed call must leave as it was: images, edges and frames.
+type MapState = (Vec<ImageRecord>, Vec<EdgeRecord>, Vec<FrameRecord>);
+
+fn map_state(store: &dyn MapStore) -> Result<MapState, String> {
+    let e = ctx;
+    Ok((
+        store.images().map_err(e("images"))?,
+        store.edges().map_err(e("edges"))?,
+        store.frames().map_err(e("frames"))?,
+    ))
+}
+
 /// Frames of several writers: each track's latest matched frame keeps its features; a frame
 /// decided on a map that has since gained a node or a link (`expected_seq` before them) is
 /// refused with `Conflict` and changes nothing, one decided before frames that only matched is
@@ -382,22 +395,13 @@ pub fn frames_of_many_writers(store: &mut dyn MapStore) -> Result<(), String> {
                    links: &[EdgeRecord],
                    why: &str|
      -> Result<(), String> {
-        let before = (
-            store.frames().map_err(e("frames"))?,
-            store.image_count().map_err(e("image_count"))?,
-            store.edges().map_err(e("edges"))?,
-        );
+        let before = map_state(store)?;
         match store.add_frame(f, im, links) {
             Err(err) if err.kind() == ErrorKind::Conflict => {}
             Err(err) => return Err(format!("{why}: failed with {err}, not Conflict")),
             Ok(_) => return Err(format!("{why}: stored")),
         }
-        let after = (
-            store.frames().map_err(e("frames"))?,
-            store.image_count().map_err(e("image_count"))?,
-            store.edges().map_err(e("edges"))?,
-        );
-        if before != after {
+        if map_state(store)? != before {
             return Err(format!("{why}: the refused frame changed the map"));
         }
         Ok(())
@@ -497,11 +501,7 @@ pub fn failed_calls_change_nothing(store: &mut dyn MapStore) -> Result<(), Strin
     store
         .add_images(&[image("a", &f), image("b", &f)])
         .map_err(e("add_images"))?;
-    let before = (
-        store.images().map_err(e("images"))?,
-        store.edges().map_err(e("edges"))?,
-        store.frames().map_err(e("frames"))?,
-    );
+    let before = map_state(store)?;
     let bad_link = EdgeRecord {
         a: 1,
         b: 9,
@@ -561,12 +561,7 @@ pub fn failed_calls_change_nothing(store: &mut dyn MapStore) -> Result<(), Strin
         if !failed {
             return Err(format!("{what} succeeded"));
         }
-        let now = (
-            store.images().map_err(e("images"))?,
-            store.edges().map_err(e("edges"))?,
-            store.frames().map_err(e("frames"))?,
-        );
-        if now != before {
+        if map_state(store)? != before {
             return Err(format!("{what} failed but changed the map"));
         }
     }

@@ -336,7 +336,7 @@ pub mod codec {
     use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
     use super::{EdgeKind, EdgeRecord, NEW_NODE, NewImage, NodeId};
-    use crate::{Error, Outcome, RelativePose, Result};
+    use crate::{Error, ErrorKind, Outcome, RelativePose, Result};
 
     /// Size of an encoded relative pose: 12 little-endian `f64`.
     pub const POSE_BYTES: usize = 96;
@@ -418,6 +418,24 @@ pub mod codec {
             rotation: Rotation3::from_matrix_unchecked(r),
             translation: Unit::new_unchecked(Vector3::new(v[9], v[10], v[11])),
         })
+    }
+
+    /// The `Conflict` error of a frame decided after `after` frames when `changed` frames since
+    /// added nodes or links ([`NewFrame::expected_seq`](super::NewFrame::expected_seq)), for map
+    /// `label`.
+    pub fn conflict(
+        label: &str,
+        frame: &str,
+        after: impl std::fmt::Display,
+        changed: i64,
+    ) -> Error {
+        Error::new(
+            ErrorKind::Conflict,
+            format!(
+                "map {label}: frame `{frame}` was decided after {after} frames; {changed} frames \
+                 since added nodes or links (another writer)"
+            ),
+        )
     }
 
     /// The links of a new image with [`NEW_NODE`] (as the higher end) replaced by its id `id`.

@@ -60,8 +60,8 @@ use postgres::error::SqlState;
 use postgres::{Client, Config, GenericClient, NoTls, Transaction};
 use topomap_features::serialize;
 use topomap_traits::store::codec::{
-    decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text, validate_edge,
-    validate_image, with_new_node,
+    conflict, decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text,
+    validate_edge, validate_image, with_new_node,
 };
 pub use topomap_traits::store::{
     EdgeRecord, FrameRecord, ImageRecord, MapStore, NEW_NODE, Named, NewFrame, NewImage, NodeId,
@@ -1338,15 +1338,7 @@ impl MapStore for PostgresStore {
                     .what("cannot count the frames")?
                     .get(0);
                 if changed > 0 {
-                    return Err(Error::new(
-                        ErrorKind::Conflict,
-                        format!(
-                            "map {label}: frame `{}` was decided after {after} frames; {changed} \
-                             frames since added nodes or links (another writer)",
-                            frame.name
-                        ),
-                    )
-                    .into());
+                    return Err(conflict(&label, frame.name, after, changed).into());
                 }
             }
             let next = next_id(tx)?;

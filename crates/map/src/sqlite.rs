@@ -102,8 +102,8 @@ use topomap_traits::{Error, ErrorKind, FeatureSet, HasErrorKind, Result};
 use crate::writer_lock::FileGuard;
 
 use crate::store::codec::{
-    decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text, validate_edge,
-    validate_image, with_new_node,
+    conflict, decode_pose, encode_pose, kind_from, kind_text, outcome_from, outcome_text,
+    validate_edge, validate_image, with_new_node,
 };
 use crate::store::{
     EdgeRecord, FrameRecord, ImageRecord, MapStore, Named, NewFrame, NewImage, NodeId,
@@ -1322,14 +1322,7 @@ impl MapStore for SqliteStore {
                 )
                 .map_err(|e| sql_err(label, "cannot count the frames", e))?;
             if changed > 0 {
-                return Err(Error::new(
-                    ErrorKind::Conflict,
-                    format!(
-                        "map {label}: frame `{}` was decided after {after} frames; {changed} \
-                         frames since added nodes or links (another writer)",
-                        frame.name
-                    ),
-                ));
+                return Err(conflict(label, frame.name, after, changed));
             }
         }
         let next = Self::next_id(&tx, label)?;
