@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Builds the topomap wheel in a fresh virtualenv (target/python-venv), installs it and runs the
+# Python tests (python/tests). The README's Python test command; `.ci/run` runs it. Needs python3
+# with venv and the Rust toolchain; maturin, numpy and pytest come from PyPI. The map tests use
+# the command-line tool, built here too (target/release/topomap).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=target/python-venv
+rm -rf "$venv"
+python3 -m venv "$venv"
+"$venv/bin/pip" install -q --upgrade pip
+"$venv/bin/pip" install -q "maturin>=1.9,<2" "numpy>=1.21" "pytest>=7" opencv-python-headless
+cargo build --release -p topomap-cli
+rm -rf target/wheels
+"$venv/bin/maturin" build --release --manifest-path python/Cargo.toml --out target/wheels
+"$venv/bin/pip" install -q target/wheels/topomap-*.whl
+cd python/tests
+status=0
+../../"$venv"/bin/python -m pytest -q -p no:cacheprovider . || status=$?
+if [ "$status" -eq 5 ]; then
+    echo "pytest collected no tests: the Python tests must run" >&2
+fi
+exit "$status"
