@@ -1,7 +1,10 @@
 """topomap: appearance-based topological mapping, localization and navigation from images.
 
-The Rust core from Python: cameras, SIFT features, ratio-test matching, two-view verification
-and maps, numpy arrays in and out.
+The Rust core from Python: cameras, SIFT features, ratio-test matching, two-view verification,
+maps (build, open, localize, plan, reduce, cluster, networkx) and the simulator's office, numpy
+arrays in and out. Every component is chosen by its registry name, as in the command-line tool:
+``verifiers()``, ``similarities()``, ``matchers()``, ``indexes()``, ``reducers()``,
+``clusterers()``, ``planners()``.
 
 Conventions (as in the Rust crates): pixels ``(x, y)``, ``x`` right and ``y`` down, origin at the
 centre of the top-left pixel; bearings are unit vectors in the camera frame (``x`` right, ``y``
@@ -24,11 +27,20 @@ from ._topomap import (
     Map,
     NonFinite,
     NotFound,
+    Office,
     TooFewSamples,
     TopomapError,
     Unsupported,
     Verification,
+    build,
+    clusterers,
     extract,
+    indexes,
+    matchers,
+    planners,
+    read_image,
+    reducers,
+    similarities,
     verifiers,
     verify,
 )
@@ -46,12 +58,21 @@ __all__ = [
     "Map",
     "NonFinite",
     "NotFound",
+    "Office",
     "TooFewSamples",
     "TopomapError",
     "Unsupported",
     "Verification",
+    "build",
+    "clusterers",
     "extract",
+    "indexes",
     "match",
+    "matchers",
+    "planners",
+    "read_image",
+    "reducers",
+    "similarities",
     "verifiers",
     "verify",
 ]

@@ -25,7 +25,8 @@
 //!
 //! | failure                                   | kind                                   |
 //! |-------------------------------------------|----------------------------------------|
-//! | missing or unreadable file                | [`ErrorKind::Io`] (source: the `io::Error`) |
+//! | missing file                              | [`ErrorKind::NotFound`] (source: the `io::Error`) |
+//! | unreadable file                           | [`ErrorKind::Io`] (source: the `io::Error`) |
 //! | undecodable or truncated data             | [`ErrorKind::CorruptData`]             |
 //! | unknown format                            | [`ErrorKind::Unsupported`]             |
 //! | zero width or height                      | [`ErrorKind::InvalidParameter`] (a PNG decoder refuses such an IHDR: `CorruptData`) |
@@ -151,13 +152,19 @@ pub fn load_gray(path: &Path) -> Result<GrayImage> {
 
 /// Loads the image at `path` as grey, rejecting images beyond `limits`.
 ///
-/// Errors: [`ErrorKind::Io`] when the file cannot be opened or read (the `io::Error` is kept as the
-/// source), [`ErrorKind::InvalidParameter`] when the file itself is larger than
+/// Errors: [`ErrorKind::NotFound`] when there is no such file, [`ErrorKind::Io`] when the file
+/// cannot be opened or read otherwise (the `io::Error` is kept as the source), [`ErrorKind::InvalidParameter`] when the file itself is larger than
 /// `limits.max_alloc_bytes`, otherwise as [`decode_gray`]; every message names the path.
 pub fn load_gray_with(path: &Path, limits: &ImageLimits) -> Result<GrayImage> {
     let name = path.display().to_string();
-    let file = std::fs::File::open(path)
-        .map_err(|e| err_with(ErrorKind::Io, format!("cannot open image {name}: {e}"), e))?;
+    let file = std::fs::File::open(path).map_err(|e| {
+        let kind = if e.kind() == std::io::ErrorKind::NotFound {
+            ErrorKind::NotFound
+        } else {
+            ErrorKind::Io
+        };
+        err_with(kind, format!("cannot open image {name}: {e}"), e)
+    })?;
     let len = file
         .metadata()
         .map_err(|e| err_with(ErrorKind::Io, format!("cannot stat image {name}: {e}"), e))?
@@ -918,10 +925,10 @@ mod tests {
     }
 
     #[test]
-    fn missing_file_is_io_with_source_and_path() {
+    fn missing_file_is_not_found_with_source_and_path() {
         let p = std::env::temp_dir().join("topomap-image-io-definitely-missing-7f3a.png");
         let e = load_gray(&p).unwrap_err();
-        assert_eq!(e.kind(), ErrorKind::Io);
+        assert_eq!(e.kind(), ErrorKind::NotFound);
         assert!(e.message().contains("definitely-missing"), "{e}");
         let mut src = std::error::Error::source(&e);
         let mut found = false;

@@ -196,6 +196,20 @@ impl BuildConfig {
     }
 }
 
+/// The descriptor matcher called `name` ([`MATCHER_NAMES`]): `"brute"` (exact, SIMD brute force)
+/// or `"kdtree"` (kiddo kd-tree, default parameters). Errors: an unknown name
+/// ([`ErrorKind::InvalidParameter`], listing the known ones).
+pub fn matcher_by_name(name: &str) -> Result<Box<dyn Matcher>> {
+    match name {
+        "brute" => Ok(Box::new(BruteForce::default())),
+        "kdtree" => Ok(Box::new(KdTreeMatcher::new(KdTreeParams::default())?)),
+        other => Err(Error::new(
+            ErrorKind::InvalidParameter,
+            format!("unknown matcher {other:?}; known: {MATCHER_NAMES:?}"),
+        )),
+    }
+}
+
 /// The components a [`BuildConfig`] names, ready to run.
 #[derive(Clone)]
 pub struct Pipeline {
@@ -231,15 +245,7 @@ impl Pipeline {
                 config.index
             )));
         }
-        let matcher: Arc<dyn Matcher> = match config.matcher.as_str() {
-            "brute" => Arc::new(BruteForce::default()),
-            "kdtree" => Arc::new(KdTreeMatcher::new(KdTreeParams::default())?),
-            other => {
-                return Err(invalid(format!(
-                    "unknown matcher {other:?}; known: {MATCHER_NAMES:?}"
-                )));
-            }
-        };
+        let matcher: Arc<dyn Matcher> = matcher_by_name(&config.matcher)?.into();
         let similarity: Arc<dyn Similarity> = similarity_by_name(config.similarity_name()?)
             .map_err(|e| {
                 invalid(format!(

@@ -11,6 +11,15 @@ use crate::config::{BuildConfig, CONFIG_KEY, Pipeline};
 use crate::index::load_index;
 use crate::store::{EdgeRecord, ImageRecord, MapStore, NodeId};
 
+/// The name under which `topomap reduce` (and [`Map`] users that store a reduction) keep the
+/// latest connected dominating set, beside the reducer's own name; `localize --reduced` and the
+/// SVG export read it.
+pub const CDS_KEY: &str = "cds";
+
+/// The name of the stored place labeling (`topomap cluster`); `localize`, `evaluate` and the
+/// export read it.
+pub const CLUSTERS_KEY: &str = "clusters";
+
 /// A map in memory. Node `i` of its graphs is image `i`.
 #[derive(Clone)]
 pub struct Map {

@@ -14,7 +14,7 @@ use crate::output::Ctx;
 use crate::registry::clusterer_by_name;
 
 /// Name of the stored labeling (what `localize` and `evaluate` read).
-pub const CLUSTERS_KEY: &str = "clusters";
+pub use topomap_map::map::CLUSTERS_KEY;
 
 /// Options of `topomap cluster`.
 #[derive(Debug, Args)]

@@ -13,7 +13,7 @@ use crate::output::Ctx;
 use crate::registry::reducer_by_name;
 
 /// Name under which the last reduction is stored (what `localize --reduced` reads).
-pub const CDS_KEY: &str = "cds";
+pub use topomap_map::map::CDS_KEY;
 
 /// Options of `topomap reduce`.
 #[derive(Debug, Args)]
