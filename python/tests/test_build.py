@@ -4,7 +4,9 @@ the same images."""
 
 import json
 import subprocess
+import tempfile
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,3 +261,25 @@ def test_read_image_is_what_extract_reads(office, tmp_path):
     assert np.array_equal(a.keypoints, b.keypoints) and np.array_equal(a.descriptors, b.descriptors)
     with pytest.raises(topomap.NotFound, match="absent.png"):
         topomap.read_image(tmp_path / "absent.png")
+
+
+def test_a_map_built_on_a_server_is_the_same_map(office, postgres):
+    sim, views, _, _ = office
+    url = postgres("office")
+    built = topomap.build(views, camera=sim.camera, map=url, progress=False)
+    assert built.location == url
+    again = topomap.Map.open(url)
+    local = topomap.build(views, camera=sim.camera, progress=False)
+    assert again.names() == local.names()
+    assert named_edges(again) == named_edges(built) == named_edges(local)
+    saved = again.reduce(save=True)["kept"]
+    # What was saved is what the command-line tool localizes among.
+    name, _ = views[3]
+    with tempfile.TemporaryDirectory() as tmp:
+        write_png(Path(tmp) / name, views[3][1])
+        found = cli("localize", "--map", url, "--image", Path(tmp) / name, "--reduced")
+    assert found["node"] in saved
+    # A second build onto the same server map is refused and changes nothing.
+    with pytest.raises(topomap.InvalidParameter, match="already holds"):
+        topomap.build(views[:3], camera=sim.camera, map=url, progress=False)
+    assert named_edges(topomap.Map.open(url)) == named_edges(local)
