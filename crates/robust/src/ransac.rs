@@ -154,6 +154,8 @@ const SPRT_MODEL_COST: f64 = 200.0;
 const SPRT_EPSILON0: f64 = 0.1;
 /// Initial probability that a point is consistent with a bad model.
 const SPRT_DELTA0: f64 = 0.05;
+/// Mixed into the seed of the SPRT's order of evaluation.
+const SPRT_ORDER_SEED: u64 = 0x7370_7274_6f72_6472;
 
 /// State of Wald's sequential probability ratio test inside RANSAC (Matas & Chum, "Randomized
 /// RANSAC with sequential probability ratio test", ICCV 2005).
@@ -235,35 +237,44 @@ impl Sprt {
 
 /// MSAC score of `model`, or `None` as soon as it cannot beat `best` (early bail-out) or the SPRT
 /// rejects it.
+///
+/// With the SPRT, points are evaluated in a random order (`order`, from `start` on, cyclically):
+/// the test assumes the points it has seen are a random sample of all of them. In the input's
+/// order a good model would be rejected whenever its first points are outliers — and a matcher's
+/// outliers come in runs (its matches are ordered by keypoint, and keypoints by scale and place).
 fn score_bounded<S: MinimalSolver>(
     solver: &S,
     model: &S::Model,
     data: &Correspondences,
     t2: f64,
     best: f64,
-    mut sprt: Option<&mut Sprt>,
+    mut sprt: Option<(&mut Sprt, &[usize], usize)>,
 ) -> Option<f64> {
     let n = data.len();
     let inv = 1.0 / t2;
     let mut score = 0.0;
     let mut lambda = 1.0;
     let mut consistent = 0usize;
-    for i in 0..n {
+    for j in 0..n {
+        let i = match &sprt {
+            Some((_, order, start)) => order[(start + j) % n],
+            None => j,
+        };
         let r2 = solver.residual(model, data, i);
         let inlier = r2 < t2;
         if inlier {
             score += 1.0 - r2 * inv;
             consistent += 1;
         }
-        if let Some(t) = sprt.as_deref_mut() {
+        if let Some((t, _, _)) = sprt.as_mut() {
             lambda *= if inlier { t.up_inlier } else { t.up_outlier };
             if lambda > t.a {
-                t.record_rejection(consistent, i + 1);
+                t.record_rejection(consistent, j + 1);
                 return None;
             }
         }
         // Even if every remaining point were a perfect inlier the model would lose.
-        if score + ((n - i - 1) as f64) <= best {
+        if score + ((n - j - 1) as f64) <= best {
             return None;
         }
     }
@@ -428,6 +439,15 @@ pub fn ransac<S: MinimalSolver>(
     let mut iterations = 0;
     let mut hypotheses = 0;
     let mut sprt = params.sprt.then(|| Sprt::new(S::MAX_MODELS as f64));
+    // The SPRT's random order of evaluation: a permutation and a start per hypothesis, from a
+    // stream of their own (the samples drawn do not change).
+    let mut order_rng = ChaCha8Rng::seed_from_u64(seed ^ SPRT_ORDER_SEED);
+    let mut order: Vec<usize> = (0..n).collect();
+    if sprt.is_some() {
+        for i in (1..n).rev() {
+            order.swap(i, order_rng.random_range(0..=i));
+        }
+    }
 
     while iterations < params.max_iterations
         && (iterations < needed || iterations < params.min_iterations)
@@ -445,7 +465,11 @@ pub fn ransac<S: MinimalSolver>(
             }
             hypotheses += 1;
             let bound = best_score.max(0.0);
-            let Some(score) = score_bounded(solver, &m, data, t2, bound, sprt.as_mut()) else {
+            let test = match sprt.as_mut() {
+                Some(t) => Some((t, &order[..], order_rng.random_range(0..n))),
+                None => None,
+            };
+            let Some(score) = score_bounded(solver, &m, data, t2, bound, test) else {
                 continue;
             };
             if score <= best_score {
