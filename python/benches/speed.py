@@ -45,15 +45,20 @@ FOUNTAIN = DATA / "strecha_mvs/fountain-P11"
 KITTI_SIZE = (1242, 375)
 
 
-def median_time(f, repeats):
-    """Median wall time of `f()` over `repeats` calls after one warm-up, milliseconds."""
+def times_of(f, repeats):
+    """Wall times of `repeats` calls of `f()` after one warm-up, milliseconds."""
     f()
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
         f()
         times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times)
+    return times
+
+
+def median_time(f, repeats):
+    """Median wall time of `f()` over `repeats` calls after one warm-up, milliseconds."""
+    return statistics.median(times_of(f, repeats))
 
 
 def camera_of(record):
@@ -67,8 +72,8 @@ def camera_of(record):
 
 
 def verify_round(scenes_dir, scenes, repeats):
-    """(Rust ms, Python ms) medians over the five-point N = 500 scenes, and whether the
-    outcomes agree."""
+    """(Rust ms, Python ms, outcomes agree, Rust min ms, Python min ms): medians over the
+    five-point N = 500 scenes of each scene's median (and of each scene's fastest call)."""
     out = scenes_dir / "rust.json"
     subprocess.run(
         [str(BIN / "anchor_topomap"), str(scenes_dir), "--task", "five-point", "--n", "500",
@@ -76,7 +81,7 @@ def verify_round(scenes_dir, scenes, repeats):
         check=True, stdout=subprocess.DEVNULL,
     )
     rust = {r["index"]: r for r in json.loads(out.read_text())["runs"]}
-    rust_ms, py_ms, agree = [], [], True
+    rust_ms, py_ms, agree, rust_min, py_min = [], [], True, [], []
     for s in scenes:
         cam = camera_of(s["camera"])
         pa = np.asarray(s["pixels_a"], dtype=np.float64)
@@ -86,14 +91,19 @@ def verify_round(scenes_dir, scenes, repeats):
             return topomap.verify(pa, pb, cam, cam, verifier=s["verifier"],
                                   seed=s["verify_seed"])
 
-        py_ms.append(median_time(call, repeats))
+        times = times_of(call, repeats)
+        py_ms.append(statistics.median(times))
+        py_min.append(min(times))
         rust_ms.append(rust[s["index"]]["median_ms"])
+        rust_min.append(min(rust[s["index"]]["times_ms"]))
         agree &= call().outcome.replace("_", "") == rust[s["index"]]["outcome"].lower()
-    return statistics.median(rust_ms), statistics.median(py_ms), agree
+    med = statistics.median
+    return med(rust_ms), med(py_ms), agree, med(rust_min), med(py_min)
 
 
 def extract_round(work, repeats):
-    """(Rust ms, Python float32 ms, Python uint8 ms, features agree) for the TUM frame."""
+    """(Rust ms, Python float32 ms, Python uint8 ms, features agree, Rust min ms, Python float32
+    min ms, Python uint8 min ms) for the TUM frame."""
     line = subprocess.run(
         [str(BIN / "anchor_sift"), str(work / "sift"), str(repeats), str(TUM_FRAME)],
         check=True, capture_output=True, text=True,
@@ -101,9 +111,12 @@ def extract_round(work, repeats):
     rust = json.loads(line)
     image = topomap.read_image(TUM_FRAME)
     as_u8 = np.round(image * 255).astype(np.uint8)
-    f32 = median_time(lambda: topomap.extract(image), repeats)
-    u8 = median_time(lambda: topomap.extract(as_u8), repeats)
-    return rust["median_ms"], f32, u8, len(topomap.extract(image)) == rust["features"]
+    f32 = times_of(lambda: topomap.extract(image), repeats)
+    u8 = times_of(lambda: topomap.extract(as_u8), repeats)
+    same = len(topomap.extract(image)) == rust["features"]
+    med = statistics.median
+    return (rust["median_ms"], med(f32), med(u8), same, min(rust["times_ms"]), min(f32),
+            min(u8))
 
 
 def read_camera(path):
@@ -220,17 +233,22 @@ def main():
 
     print(f"Median over {args.rounds} rounds of per-round medians ({args.repeats} repeats), "
           "one thread, milliseconds.\n")
-    print("| call | Rust | Python | wrapper overhead (median of per-round ratios) | same result |")
-    print("|---|---|---|---|---|")
+    print("| call | Rust median | Python median | overhead (median of per-round ratios) "
+          "| Rust fastest | Python fastest | overhead (fastest) | same result |")
+    print("|---|---|---|---|---|---|---|---|")
     rv, pv = med("verify", 0), med("verify", 1)
+    rvm, pvm = min(x[3] for x in rows["verify"]), min(x[4] for x in rows["verify"])
     print(f"| verify five-point N = 500 ({len(scenes)} scenes) | {rv:.3f} | {pv:.3f} | "
-          f"{ratio('verify', 1, 0):+.1f} % | {all(x[2] for x in rows['verify'])} |")
-    re_, pf, pu = med("extract", 0), med("extract", 1), med("extract", 2)
+          f"{ratio('verify', 1, 0):+.1f} % | {rvm:.3f} | {pvm:.3f} | "
+          f"{100 * (pvm / rvm - 1):+.1f} % | {all(x[2] for x in rows['verify'])} |")
+    re_ = med("extract", 0)
+    rem = min(x[4] for x in rows["extract"])
     same = all(x[3] for x in rows["extract"])
-    print(f"| extract 640×480, float32 array | {re_:.2f} | {pf:.2f} | "
-          f"{ratio('extract', 1, 0):+.1f} % | {same} |")
-    print(f"| extract 640×480, uint8 array | {re_:.2f} | {pu:.2f} | "
-          f"{ratio('extract', 2, 0):+.1f} % | {same} |")
+    for label, i, j in (("float32", 1, 5), ("uint8", 2, 6)):
+        pm = min(x[j] for x in rows["extract"])
+        print(f"| extract 640×480, {label} array | {re_:.2f} | {med('extract', i):.2f} | "
+              f"{ratio('extract', i, 0):+.1f} % | {rem:.2f} | {pm:.2f} | "
+              f"{100 * (pm / rem - 1):+.1f} % | {same} |")
     to, tc = med("kitti", 0), med("kitti", 1)
     print("\n| KITTI-sized pair (1242×375, fountain 4–5) | topomap | OpenCV | ratio |")
     print("|---|---|---|---|")

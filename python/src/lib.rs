@@ -25,6 +25,11 @@ use pyo3::prelude::*;
 
 use crate::errors::invalid;
 
+/// The allocator of the module's Rust code (see `Cargo.toml`: glibc's malloc in a Python process
+/// unmapped SIFT's buffers after each call).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// An `(N, k)` array's rows, checking the width.
 pub(crate) fn rows<'a, T: Copy + numpy::Element>(
     a: &'a PyReadonlyArray2<'_, T>,
