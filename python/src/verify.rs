@@ -19,14 +19,22 @@ use crate::rows;
 /// ground plane, `inliers` (bool, one per correspondence), `residuals` (pixels), `score`.
 #[pyclass(module = "topomap", frozen, get_all)]
 pub(crate) struct Verification {
+    /// `"verified"`, `"planar"`, `"pure_rotation"`, `"too_few_inliers"` or `"degenerate"`.
     outcome: String,
+    /// The model kind (`"essential"`, `"fundamental"`, `"homography"`, …), or None.
     model: Option<String>,
+    /// Rotation (3×3) from A's camera frame to B's, when the model has a pose.
     #[pyo3(name = "R")]
     rotation: Option<Py<PyArray2<f64>>>,
+    /// Unit translation (3,) from A's camera frame to B's, when the model has a pose.
     t: Option<Py<PyArray1<f64>>>,
+    /// Heading towards B in A's ground plane, radians, left positive; None without a pose.
     heading: Option<f64>,
+    /// One bool per correspondence: an inlier of the model.
     inliers: Py<PyArray1<bool>>,
+    /// One residual per correspondence, pixels.
     residuals: Py<PyArray1<f64>>,
+    /// The verifier's score (MSAC or inlier count).
     score: f64,
 }
 
