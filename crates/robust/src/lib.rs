@@ -52,7 +52,7 @@ pub mod verifier;
 
 pub use error::RobustError;
 pub use mestimator::{HuberParams, irls_huber};
-pub use ransac::{RansacOutput, RansacParams, ransac};
+pub use ransac::{RansacOutput, RansacParams, SPRT_LEAST_INLIERS, ransac};
 pub use sigma::{sigma_global, sigma_mad, survivors};
 pub use verifier::{
     RansacVerifier, ScoreKind, VERIFIER_NAMES, VerifierParams, eight_point, eight_point_essential,

@@ -40,7 +40,16 @@ pub struct RansacParams {
     /// soon as its run of outliers makes it unlikely to be good. Much faster at high outlier rates;
     /// it rejects a good hypothesis with a small probability, which the stopping rule accounts for.
     pub sprt: bool,
+    /// The fewest inliers of a model the caller accepts (the verifiers set their
+    /// `min_inliers`). Wald's SPRT takes `least_inliers / n` (at most 0.1) as the inlier ratio of
+    /// a good model until a better model is found: a test that assumed a higher one rejects
+    /// every model of a weaker true link — a 360° pair whose 40 inliers are 2 % of its 2000
+    /// matches — as bad. Default [`SPRT_LEAST_INLIERS`].
+    pub least_inliers: usize,
 }
+
+/// Default [`RansacParams::least_inliers`]: the papers' edge rule, at least 9 inliers.
+pub const SPRT_LEAST_INLIERS: usize = 9;
 
 impl Default for RansacParams {
     fn default() -> Self {
@@ -52,6 +61,7 @@ impl Default for RansacParams {
             lo_steps: DEFAULT_LO_STEPS,
             lo_max_points: DEFAULT_LO_MAX_POINTS,
             sprt: true,
+            least_inliers: SPRT_LEAST_INLIERS,
         }
     }
 }
@@ -150,7 +160,8 @@ pub fn check_data<S: MinimalSolver>(
 
 /// Cost of solving one sample, in residual evaluations (Matas & Chum's `t_M`).
 const SPRT_MODEL_COST: f64 = 200.0;
-/// Initial (conservative) inlier ratio assumed by the SPRT.
+/// The highest initial inlier ratio the SPRT assumes (the initial ratio is the caller's least
+/// interesting one, [`RansacParams::least_inliers`] / n, up to this).
 const SPRT_EPSILON0: f64 = 0.1;
 /// Initial probability that a point is consistent with a bad model.
 const SPRT_DELTA0: f64 = 0.05;
@@ -177,10 +188,13 @@ struct Sprt {
 }
 
 impl Sprt {
-    fn new(models_per_sample: f64) -> Self {
+    /// A test assuming good models have inlier ratio `epsilon0` (clamped to [1e-3, 0.1]) until
+    /// a better model is found, and bad ones `min(0.05, ε/2)` until rejections tell.
+    fn new(models_per_sample: f64, epsilon0: f64) -> Self {
+        let epsilon = epsilon0.clamp(1e-3, SPRT_EPSILON0);
         let mut s = Sprt {
-            epsilon: SPRT_EPSILON0,
-            delta: SPRT_DELTA0,
+            epsilon,
+            delta: SPRT_DELTA0.min(0.5 * epsilon),
             a: 0.0,
             up_inlier: 0.0,
             up_outlier: 0.0,
@@ -438,7 +452,9 @@ pub fn ransac<S: MinimalSolver>(
     let mut needed = params.max_iterations;
     let mut iterations = 0;
     let mut hypotheses = 0;
-    let mut sprt = params.sprt.then(|| Sprt::new(S::MAX_MODELS as f64));
+    let mut sprt = params
+        .sprt
+        .then(|| Sprt::new(S::MAX_MODELS as f64, params.least_inliers as f64 / n as f64));
     // The SPRT's random order of evaluation: a permutation and a start per hypothesis, from a
     // stream of their own (the samples drawn do not change).
     let mut order_rng = ChaCha8Rng::seed_from_u64(seed ^ SPRT_ORDER_SEED);
@@ -649,6 +665,34 @@ mod tests {
         assert!((s - 2.0).abs() < 1e-3 && (b - 1.0).abs() < 0.1, "{s} {b}");
         // 67 of the 200 points (every third) are outliers.
         assert!(out.inliers.iter().filter(|&&x| x).count() >= 133);
+    }
+
+    /// 10 points on `y = 2x + 1` among 590 uniform ones: a model with 1.7 % inliers, above the
+    /// caller's least (9 of 600). An SPRT that took a good model's inlier ratio to be 0.1 until it
+    /// had seen one rejected every such model (found with 0 of 20 seeds).
+    #[test]
+    fn a_weak_model_above_the_least_inliers_is_found() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut a = Vec::new();
+        for i in 0..600 {
+            let x: f64 = rng.random_range(0.0..100.0);
+            let y = if i % 60 == 7 {
+                2.0 * x + 1.0
+            } else {
+                rng.random_range(0.0..201.0)
+            };
+            a.push(Point2::new(x, y));
+        }
+        let data = Correspondences::from_pixels(a.clone(), a).unwrap();
+        let found = (0..20)
+            .filter(|&seed| {
+                let out = ransac(&Line, &data, &RansacParams::default(), seed).unwrap();
+                let n_in = out.inliers.iter().filter(|&&x| x).count();
+                out.model.is_some_and(|(s, _)| (s - 2.0).abs() < 0.02) && n_in >= 10
+            })
+            .count();
+        assert!(found >= 18, "the 1.7 % line found with {found} of 20 seeds");
     }
 
     #[test]

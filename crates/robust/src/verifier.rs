@@ -212,6 +212,11 @@ impl<S: MinimalSolver> RansacVerifier<S> {
         let solver = &self.solver;
         check_data(solver, data, &self.name)?;
         let n = data.len();
+        // The SPRT's notion of a good model: one this verifier would accept.
+        let ransac_params = &RansacParams {
+            least_inliers: self.params.min_inliers.max(S::SAMPLE_SIZE + 1),
+            ..*ransac_params
+        };
         let out = ransac(solver, data, ransac_params, seed)?;
         let Some(mut model) = out.model else {
             return self.rotation_or_degenerate(data, ransac_params, seed, out.iterations);
