@@ -284,7 +284,10 @@ fn two_robots_build_one_server_map_at_once_and_use_each_others_nodes() {
         summaries[0]["followed"],
         summaries[1]["followed"]
     );
-    assert!(across_links > 0 && across_matches > 0);
+    // Which of the two happens depends on how the robots' frames interleave: when the later robot
+    // matches every frame to the earlier one's nodes there is no link between their nodes (seen
+    // in 1 of 4 runs: 0 links, 9 frames matched).
+    assert!(across_links + across_matches > 0);
     assert!(
         summaries
             .iter()
