@@ -481,10 +481,9 @@ pub fn ransac<S: MinimalSolver>(
             }
             hypotheses += 1;
             let bound = best_score.max(0.0);
-            let test = match sprt.as_mut() {
-                Some(t) => Some((t, &order[..], order_rng.random_range(0..n))),
-                None => None,
-            };
+            let test = sprt
+                .as_mut()
+                .map(|t| (t, &order[..], order_rng.random_range(0..n)));
             let Some(score) = score_bounded(solver, &m, data, t2, bound, test) else {
                 continue;
             };
