@@ -14,7 +14,7 @@ use topomap_map::build::{
     Extracted, Skipped, build_batch, extract_gray, extract_images, list_images,
 };
 use topomap_map::localize::{LocalizeParams, localize};
-use topomap_map::map::{CDS_KEY, CLUSTERS_KEY, similarity_graph_of};
+use topomap_map::map::{similarity_graph_of, store_clusters, store_reduction};
 use topomap_map::progress::Progress;
 use topomap_map::{BuildConfig, EdgeRecord, MapStore, NodeId, SqliteStore};
 use topomap_postgres::PostgresStore;
@@ -364,13 +364,8 @@ impl Map {
             .map(|n| n.index() as NodeId)
             .collect();
         if save {
-            py.detach(|| {
-                self.write(|s| {
-                    s.set_reduction(reducer.name(), &kept)?;
-                    s.set_reduction(CDS_KEY, &kept)
-                })
-            })
-            .map_err(py_err)?;
+            py.detach(|| self.write(|s| store_reduction(s, reducer.name(), &kept)))
+                .map_err(py_err)?;
         }
         let d = PyDict::new(py);
         d.set_item("kept", self.names_of(&kept))?;
@@ -410,13 +405,7 @@ impl Map {
             .detach(|| clusterer.cluster(&graph, count, seed))
             .map_err(py_err)?;
         if save {
-            let labels: Vec<(NodeId, u32)> = clustering
-                .labels
-                .iter()
-                .enumerate()
-                .map(|(i, &l)| (i as NodeId, l))
-                .collect();
-            py.detach(|| self.write(|s| s.set_places(CLUSTERS_KEY, &labels)))
+            py.detach(|| self.write(|s| store_clusters(s, &clustering.labels)))
                 .map_err(py_err)?;
         }
         let d = PyDict::new(py);

@@ -26,7 +26,7 @@ use topomap_graph::similarity::Appearance;
 use topomap_map::build::{BuildSummary, build_batch, extract_gray};
 use topomap_map::evaluate::{EvalParams, Evaluation, Truth, TruthPose, evaluate};
 use topomap_map::progress::Progress;
-use topomap_map::{BuildConfig, Map, MapStore, Pipeline, SqliteStore};
+use topomap_map::{BuildConfig, Map, Pipeline, SqliteStore};
 use topomap_nav::{NavMap, Perception, SubgoalNavigator, SubgoalParams};
 use topomap_sim::drive::{DriveParams, drive};
 use topomap_sim::floorplan::FloorPlan;
@@ -38,8 +38,6 @@ use topomap_sim::survey::survey_poses;
 use topomap_sim::world::{Scene, World, WorldParams};
 use topomap_traits::{CameraModel, ClusterCount, Clusterer, Error, ErrorKind, Result};
 
-use crate::commands::cluster::CLUSTERS_KEY;
-use crate::commands::reduce::CDS_KEY;
 use crate::plot::{Picture, write_svg};
 
 /// Options of `topomap demo`.
@@ -246,16 +244,10 @@ pub fn run(args: &DemoArgs, json: bool) -> Result<serde_json::Value> {
         .into_iter()
         .map(|n| n.index() as u32)
         .collect();
-    store.set_reduction(CDS_KEY, &kept)?;
-    store.set_reduction(reducer.name(), &kept)?;
+    topomap_map::map::store_reduction(&mut store, reducer.name(), &kept)?;
     let clustering = NormalizedCut::recursive().cluster(&g, ClusterCount::Auto, args.seed)?;
     let labels = clustering.labels.clone();
-    let places: Vec<(u32, u32)> = labels
-        .iter()
-        .enumerate()
-        .map(|(i, &l)| (i as u32, l))
-        .collect();
-    store.set_places(CLUSTERS_KEY, &places)?;
+    topomap_map::map::store_clusters(&mut store, &labels)?;
     let rooms_u32: Vec<u32> = room_of.iter().map(|&r| r as u32).collect();
     let ari = adjusted_rand_index(&labels, &rooms_u32)?;
     let purity = purity(&labels, &rooms_u32);

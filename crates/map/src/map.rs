@@ -20,6 +20,28 @@ pub const CDS_KEY: &str = "cds";
 /// export read it.
 pub const CLUSTERS_KEY: &str = "clusters";
 
+/// Stores a reduction (the node ids a reducer kept) as the map's current one: under the
+/// reducer's name and under [`CDS_KEY`], as `topomap reduce` does.
+///
+/// Errors: the store's.
+pub fn store_reduction(store: &mut dyn MapStore, reducer: &str, kept: &[NodeId]) -> Result<()> {
+    store.set_reduction(reducer, kept)?;
+    store.set_reduction(CDS_KEY, kept)
+}
+
+/// Stores one cluster label per node (`labels[i]` is node `i`'s) as the map's places,
+/// [`CLUSTERS_KEY`], as `topomap cluster` does.
+///
+/// Errors: the store's.
+pub fn store_clusters(store: &mut dyn MapStore, labels: &[u32]) -> Result<()> {
+    let places: Vec<(NodeId, u32)> = labels
+        .iter()
+        .enumerate()
+        .map(|(i, &l)| (i as NodeId, l))
+        .collect();
+    store.set_places(CLUSTERS_KEY, &places)
+}
+
 /// A map in memory. Node `i` of its graphs is image `i`.
 #[derive(Clone)]
 pub struct Map {

@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use clap::Args;
 use serde_json::{Value, json};
-use topomap_map::NodeId;
 use topomap_traits::{ClusterCount, Error, Result};
 
 use crate::commands::common::{open_write, similarity_graph};
@@ -58,13 +57,7 @@ pub fn run(args: &ClusterArgs, ctx: &Ctx) -> Result<Value> {
         )));
     }
     let clustering = clusterer.cluster(&graph, count, args.seed)?;
-    let labels: Vec<(NodeId, u32)> = clustering
-        .labels
-        .iter()
-        .enumerate()
-        .map(|(i, &l)| (i as NodeId, l))
-        .collect();
-    store.set_places(CLUSTERS_KEY, &labels)?;
+    topomap_map::map::store_clusters(&mut *store, &clustering.labels)?;
     let mut by_name = serde_json::Map::new();
     let mut sizes: BTreeMap<u32, usize> = BTreeMap::new();
     for (img, &l) in images.iter().zip(&clustering.labels) {

@@ -37,8 +37,7 @@ pub fn run(args: &ReduceArgs, ctx: &Ctx) -> Result<Value> {
         .into_iter()
         .map(|n| n.index() as NodeId)
         .collect();
-    store.set_reduction(reducer.name(), &kept)?;
-    store.set_reduction(CDS_KEY, &kept)?;
+    topomap_map::map::store_reduction(&mut *store, reducer.name(), &kept)?;
     let names: Vec<String> = kept.iter().map(|&k| name_of(&images, k)).collect();
     ctx.say(format!(
         "{}: kept {} of {} images (stored as \"{}\" and \"{CDS_KEY}\")",
