@@ -1,6 +1,7 @@
 //! SIFT features of an image (numpy in and out) and descriptor matching.
 
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
@@ -11,6 +12,20 @@ use topomap_map::config::matcher_by_name;
 use topomap_traits::{Error, FeatureExtractor, FeatureSet, GrayImage, HasErrorKind, MatchParams};
 
 use crate::errors::{invalid, py_err};
+use crate::{fspath, is_pathlike};
+
+/// The module's SIFT extractor, made once: its buffer pool keeps the scale space's planes between
+/// extractions, so they are neither re-allocated nor re-faulted on every call.
+static SIFT: OnceLock<SiftExtractor> = OnceLock::new();
+
+/// [`SIFT`], made on first use.
+fn sift() -> topomap_traits::Result<&'static SiftExtractor> {
+    if let Some(s) = SIFT.get() {
+        return Ok(s);
+    }
+    let made = SiftExtractor::new(SiftParams::default())?;
+    Ok(SIFT.get_or_init(|| made))
+}
 
 /// SIFT features of an image: `keypoints` `(N, 4)` float32 (x, y, scale, orientation) and
 /// `descriptors` `(N, 128)` uint8.
@@ -98,8 +113,7 @@ pub(crate) fn read_image<'py>(
 
 /// The grey image at the path `image` (str or os.PathLike); errors name it.
 fn load_path(py: Python<'_>, image: &Bound<'_, PyAny>) -> PyResult<GrayImage> {
-    let os = py.import("os")?;
-    let path: PathBuf = os.getattr("fspath")?.call1((image,))?.extract()?;
+    let path = PathBuf::from(fspath(py, image)?);
     let name = path.display().to_string();
     py.detach(|| load_gray_with(&path, &ImageLimits::default()))
         .map_err(|e| {
@@ -120,14 +134,14 @@ pub(crate) fn extract(
     image: &Bound<'_, PyAny>,
     panorama: bool,
 ) -> PyResult<Features> {
-    let gray = if image.hasattr("__fspath__")? || image.is_instance_of::<pyo3::types::PyString>() {
+    let gray = if is_pathlike(image)? {
         load_path(py, image)?
     } else {
         gray_of(image)?
     }
     .with_horizontal_wrap(panorama);
     let inner = py
-        .detach(|| SiftExtractor::new(SiftParams::default()).and_then(|sift| sift.extract(&gray)))
+        .detach(|| sift().and_then(|sift| sift.extract(&gray)))
         .map_err(py_err)?;
     Ok(Features { inner })
 }

@@ -25,11 +25,6 @@ use pyo3::prelude::*;
 
 use crate::errors::invalid;
 
-/// The allocator of the module's Rust code (see `Cargo.toml`: glibc's malloc in a Python process
-/// unmapped SIFT's buffers after each call).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 /// An `(N, k)` array's rows, checking the width.
 pub(crate) fn rows<'a, T: Copy + numpy::Element>(
     a: &'a PyReadonlyArray2<'_, T>,
@@ -43,6 +38,16 @@ pub(crate) fn rows<'a, T: Copy + numpy::Element>(
         )));
     }
     Ok(a.as_array())
+}
+
+/// The path or URL of a `str` / `os.PathLike` argument (`os.fspath`).
+pub(crate) fn fspath(py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<String> {
+    py.import("os")?.getattr("fspath")?.call1((x,))?.extract()
+}
+
+/// Whether `x` is a `str` or an `os.PathLike` (else an array or a sequence).
+pub(crate) fn is_pathlike(x: &Bound<'_, PyAny>) -> PyResult<bool> {
+    Ok(x.is_instance_of::<pyo3::types::PyString>() || x.hasattr("__fspath__")?)
 }
 
 /// The verifier names (as the CLI's `--verifier`; `build` also takes `"auto"`).

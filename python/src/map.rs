@@ -8,7 +8,7 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
 use petgraph::graph::NodeIndex;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyString, PyTuple};
+use pyo3::types::{PyDict, PyList, PyTuple};
 use topomap_graph::registry::{clusterer_by_name, planner_by_name, reducer_by_name};
 use topomap_map::build::{
     Extracted, Skipped, build_batch, extract_gray, extract_images, list_images,
@@ -24,6 +24,7 @@ use topomap_traits::{ClusterCount, Error, ErrorKind, GrayImage, HasErrorKind, Re
 use crate::camera::Camera;
 use crate::errors::{invalid, py_err};
 use crate::features::{Features, gray_of};
+use crate::{fspath, is_pathlike};
 
 /// A store a map keeps open: an in-memory map's only copy.
 type HeldStore = Mutex<Box<dyn MapStore + Send>>;
@@ -46,16 +47,6 @@ pub(crate) struct Map {
 /// `e` with its message prefixed by `map {location}: `.
 fn in_map(location: &str, e: Error) -> Error {
     Error::new(e.kind(), format!("map {location}: {}", e.message()))
-}
-
-/// The path or URL of a `str` / `os.PathLike` argument.
-fn fspath(py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<String> {
-    py.import("os")?.getattr("fspath")?.call1((x,))?.extract()
-}
-
-/// Whether `x` is a `str` or an `os.PathLike`.
-fn is_pathlike(x: &Bound<'_, PyAny>) -> PyResult<bool> {
-    Ok(x.is_instance_of::<PyString>() || x.hasattr("__fspath__")?)
 }
 
 impl Map {
