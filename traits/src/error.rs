@@ -36,6 +36,22 @@ pub enum ErrorKind {
 }
 
 impl ErrorKind {
+    /// The kind of a failed file or folder operation: [`ErrorKind::NotFound`] when it does not
+    /// exist, [`ErrorKind::Io`] otherwise. (`From<std::io::Error>` keeps every I/O error `Io`.)
+    ///
+    /// ```
+    /// use topomap_traits::ErrorKind;
+    /// let missing = std::fs::File::open("/no/such/file").unwrap_err();
+    /// assert_eq!(ErrorKind::of_io(&missing), ErrorKind::NotFound);
+    /// ```
+    pub fn of_io(e: &std::io::Error) -> ErrorKind {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            ErrorKind::NotFound
+        } else {
+            ErrorKind::Io
+        }
+    }
+
     /// A stable snake_case name for machine-readable reports (`"invalid_parameter"`,
     /// `"corrupt_data"`, …).
     pub fn name(&self) -> &'static str {

@@ -158,12 +158,11 @@ pub fn load_gray(path: &Path) -> Result<GrayImage> {
 pub fn load_gray_with(path: &Path, limits: &ImageLimits) -> Result<GrayImage> {
     let name = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|e| {
-        let kind = if e.kind() == std::io::ErrorKind::NotFound {
-            ErrorKind::NotFound
-        } else {
-            ErrorKind::Io
-        };
-        err_with(kind, format!("cannot open image {name}: {e}"), e)
+        err_with(
+            ErrorKind::of_io(&e),
+            format!("cannot open image {name}: {e}"),
+            e,
+        )
     })?;
     let len = file
         .metadata()

@@ -81,16 +81,11 @@ pub struct BuildSummary {
 }
 
 /// The image files of `dir` (by extension: png, jpg, jpeg, pgm, ppm, pnm, tif, tiff), sorted by
-/// file name. Errors: a missing or unreadable directory (`Io`, naming it).
+/// file name. Errors: a missing directory (`NotFound`) or an unreadable one (`Io`), naming it.
 pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
     let io = |e: std::io::Error| {
-        let kind = if e.kind() == std::io::ErrorKind::NotFound {
-            ErrorKind::NotFound
-        } else {
-            ErrorKind::Io
-        };
         Error::new(
-            kind,
+            ErrorKind::of_io(&e),
             format!("cannot read image folder {}: {e}", dir.display()),
         )
         .with_input(dir.display().to_string())
